@@ -1,0 +1,23 @@
+"""jaxskel: differentiable curve-skeleton extraction by Laplacian contraction, in JAX."""
+
+import jax as _jax
+
+# The normal equations of the contraction are fourth order and their weights span eight orders of
+# magnitude; CG on them is not reliable in float32. jaxskel computes in float64.
+_jax.config.update("jax_enable_x64", True)
+
+from . import quality as quality  # noqa: E402
+from . import shapes as shapes  # noqa: E402
+from .contraction import ContractionParams as ContractionParams  # noqa: E402
+from .contraction import ContractionResult as ContractionResult  # noqa: E402
+from .contraction import contract as contract  # noqa: E402
+from .errors import ContractionWarning as ContractionWarning  # noqa: E402
+from .errors import InputError as InputError  # noqa: E402
+from .meshgraph import MeshGraph as MeshGraph  # noqa: E402
+from .meshgraph import load as load  # noqa: E402
+from .pipeline import skeletonize as skeletonize  # noqa: E402
+from .preview import render as render  # noqa: E402
+from .preview import save_preview as save_preview  # noqa: E402
+from .skeleton import Skeleton as Skeleton  # noqa: E402
+
+__version__ = "0.1.0"

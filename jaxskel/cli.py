@@ -1,0 +1,77 @@
+"""Command line: ``jaxskel skeletonize IN -o OUT.json`` and ``jaxskel demo``.
+
+Progress goes to stderr (``-q`` silences it); results go to the files named.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="jaxskel", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    sk = sub.add_parser("skeletonize", help="extract the curve skeleton of a mesh")
+    sk.add_argument("input", help="mesh file (OBJ, PLY, OFF, STL, GLB, ...)")
+    sk.add_argument("-o", "--output", required=True, help="skeleton JSON to write")
+    sk.add_argument("--obj", help="also write the skeleton as an OBJ polyline")
+    sk.add_argument("--preview", help="also write a PNG preview (three views)")
+    sk.add_argument("--segments", action="store_true",
+                    help="low-sampled segment skeleton (nodes at ends, junctions and bends)")
+    sk.add_argument("--no-bridge", action="store_true",
+                    help="do not join nearly touching components")
+    sk.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+
+    demo = sub.add_parser("demo", help="skeletonize the bundled example figure")
+    demo.add_argument("-o", "--output-dir", default="jaxskel_demo",
+                      help="folder for demo.json, demo.obj and demo.png")
+    demo.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    return ap
+
+
+def _write(skel, vertices, faces, json_path, obj_path, png_path) -> None:
+    from .preview import save_preview
+
+    skel.save(json_path)
+    written = [str(json_path)]
+    if obj_path:
+        skel.save(obj_path)
+        written.append(str(obj_path))
+    if png_path:
+        save_preview(png_path, vertices, faces, skel.nodes, skel.edges,
+                     title=f"{len(skel.nodes)} nodes, {len(skel.leaves)} leaves, "
+                           f"cycle rank {skel.cycle_rank}")
+        written.append(str(png_path))
+    print("wrote " + ", ".join(written))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    import jaxskel
+    from jaxskel.errors import InputError
+
+    try:
+        if args.command == "demo":
+            fig = jaxskel.shapes.demo_figure()
+            out = Path(args.output_dir)
+            out.mkdir(parents=True, exist_ok=True)
+            skel = jaxskel.skeletonize((fig.vertices, fig.faces), quiet=args.quiet)
+            _write(skel, fig.vertices, fig.faces, out / "demo.json", out / "demo.obj",
+                   out / "demo.png")
+            print(f"{fig.name}: {len(skel.leaves)} leaves (expected {fig.limbs}), cycle rank "
+                  f"{skel.cycle_rank} (expected {fig.genus}), {skel.timings['total']:.2f} s")
+            return 0
+        graph = jaxskel.load(args.input, bridge=not args.no_bridge)
+        skel = jaxskel.skeletonize(graph, segments=args.segments, quiet=args.quiet)
+        _write(skel, graph.vertices, graph.faces, args.output, args.obj, args.preview)
+        return 0
+    except InputError as exc:
+        print(f"jaxskel: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,47 @@
+"""Named tolerances and published defaults, each with where its value comes from.
+
+All lengths here are *relative*: they multiply a length measured on the input (its bounding-box
+diagonal or a local edge length), so that results do not depend on the input's units.
+"""
+
+import os
+
+# --- graph conversion (meshgraph.py) -------------------------------------------------------------
+#: Vertices closer than this fraction of the bounding-box diagonal are welded. Coarser than
+#: trimesh's absolute 1e-8 so that the result does not depend on units.
+WELD_RELATIVE = 1e-7
+#: Faces whose area is below this fraction of diag² are degenerate and dropped.
+DEGENERATE_AREA_RELATIVE = 1e-14
+#: Two components are bridged where their vertices are closer than this multiple of the mean
+#: edge length at the two vertices (the seed's "joining of model objects", §3.1).
+BRIDGE_GAP_RELATIVE = 0.5
+#: Bridge edges carry this constant Laplacian weight: the cotangent weight of an edge shared by two
+#: equilateral triangles (2·cot 60°).
+BRIDGE_WEIGHT = 2.0 / 3.0**0.5
+#: An edge longer than this multiple of the median length of the other edges at both of its
+#: ends is a spurious connection (seed §3.1) and its faces are dropped.
+SPURIOUS_EDGE_RELATIVE = 12.0
+
+# --- cotangent Laplacian (laplacian.py) ----------------------------------------------------------
+#: Cotangents are clipped to ±COT_MAX (an angle of about 0.6° or 179.4°). The seed collapses a
+#: zero-area face to a point; clipping keeps the same edge strongly tied without inf or NaN.
+COT_MAX = 100.0
+#: Slot weights are clamped to [W_MIN, W_MAX]: non-negative so that −L is an M-matrix (no
+#: fold-overs, and the preconditioner below is exact in structure), and bounded so that a collapsing
+#: sliver cannot make the normal equations arbitrarily ill-conditioned.
+W_MIN = float(os.environ.get("JAXSKEL_WMIN", 0.0))
+W_MAX = float(os.environ.get("JAXSKEL_WMAX", 10.0))
+#: Squared lengths below this (in normalised units, where the RMS radius is 1) count as zero.
+TINY = 1e-30
+
+# --- contraction (contraction.py) ----------------------------------------------------------------
+#: Caps on the weights, from the authors' demo code (Au et al. 2008): W_L ≤ 2048·W_L⁰ and W_H ≤ 1e4.
+WL_CAP_FACTOR = 2048.0
+WH_CAP = 1e4
+
+# --- skeleton construction (skeleton.py) ---------------------------------------------------------
+#: A leaf branch shorter than this multiple of the radius at the junction it hangs from is a bump,
+#: not a limb, and is pruned.
+TWIG_RELATIVE = 1.6
+#: Nodes closer than this fraction of their radius are merged.
+MERGE_RELATIVE = 0.25

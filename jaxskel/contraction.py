@@ -1,0 +1,292 @@
+"""JIT iterative Laplacian contraction (seed eq. 1–2; Au et al. 2008).
+
+Each iteration solves, in least squares, ``[W_L L; W_H] V′ = [0; W_H V]`` through its normal
+equations ``(Lᵀ W_L² L + W_H²) V′ = W_H² V`` with matrix-free preconditioned CG, warm-started at
+``V``; ``L`` is the cotangent Laplacian of the *current* positions over fixed neighbourhoods.
+Then ``W_L ← s_L W_L`` and ``W_H,i ← W_H,i⁰ √(A⁰ᵢ / Aᵢ)``. The outer loop is one ``lax.scan``
+with a fixed maximum and masking, so reverse-mode differentiation works through it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import constants as C
+from . import laplacian as lap
+from .errors import ContractionWarning
+from .solve import fixed_pcg, spd_solve
+
+#: Why a contraction stopped (``ContractionResult.reason``).
+REASONS = ("running", "volume", "area", "max_iterations", "unstable", "stalled")
+
+
+def _static(default, **kw):
+    return dataclasses.field(default=default, metadata={"static": True, **kw})
+
+
+@dataclasses.dataclass(frozen=True)
+class ContractionParams:
+    """Parameters of the contraction. Floats are pytree leaves (differentiable); the rest is
+    static (changing it recompiles).
+
+    Attributes
+    ----------
+    wl0 : float
+        Initial contraction weight, *relative*: ``W_L⁰ = wl0 / h²`` with ``h²`` the mean face
+        area of the normalised mesh (RMS radius 1). Departs from Au et al.'s ``10⁻³√A``, which
+        depends on the mesh's units; this form depends on neither units nor resolution, because
+        the cotangent Laplacian of a tube of radius r scales like ``h²/r²``.
+    wh0 : float
+        Initial attraction weight ``W_H⁰`` (Au: 1).
+    sl : float
+        Growth factor of ``W_L`` per iteration (Au: 2).
+    max_iterations : int
+        Upper bound on outer iterations (static: the scan length).
+    volume_ratio : float
+        Stop when ``|volume| / |volume⁰|`` falls below this (closed meshes; seed criterion).
+    area_ratio : float
+        Stop when the total area ratio falls below this.
+    cg_tol, cg_max_iterations : float, int
+        Relative residual and iteration cap of each CG solve.
+    cg_inner_iterations : int
+        Steps of each inner solve of the preconditioner.
+    """
+
+    wl0: float = 0.1
+    wh0: float = 1.0
+    sl: float = 3.0
+    max_iterations: int = _static(8)
+    volume_ratio: float = _static(1e-5)
+    area_ratio: float = _static(2e-3)
+    cg_tol: float = _static(1e-6)
+    cg_max_iterations: int = _static(200)
+    cg_inner_iterations: int = _static(24)
+
+    def __post_init__(self):
+        # Validate plain numbers only: JAX rebuilds the dataclass with tracers.
+        for name in ("wl0", "wh0", "sl"):
+            v = getattr(self, name)
+            if isinstance(v, (int, float)) and not v > 0:
+                raise ValueError(f"ContractionParams.{name} must be > 0, got {v}.")
+        if self.max_iterations < 1:
+            raise ValueError("ContractionParams.max_iterations must be >= 1.")
+
+    def replace(self, **kw) -> ContractionParams:
+        return dataclasses.replace(self, **kw)
+
+    def to_dict(self) -> dict:
+        return {f.name: float(getattr(self, f.name)) if f.type in ("float",) else
+                getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+_LEAVES = tuple(f.name for f in dataclasses.fields(ContractionParams) if not f.metadata.get("static"))
+_STATICS = tuple(f.name for f in dataclasses.fields(ContractionParams) if f.metadata.get("static"))
+
+jax.tree_util.register_dataclass(ContractionParams, data_fields=list(_LEAVES),
+                                 meta_fields=list(_STATICS))
+
+
+class History(NamedTuple):
+    """Per-iteration diagnostics, each ``(max_iterations,)``; rows after the stop repeat
+    nothing and are masked by ``active``."""
+
+    active: jax.Array
+    area_ratio: jax.Array
+    volume_ratio: jax.Array
+    cg_iterations: jax.Array
+    cg_residual: jax.Array
+
+
+class ContractionResult(NamedTuple):
+    """What :func:`contract` returns.
+
+    positions : (n, 3) contracted positions in the *input's units*.
+    iterations : () int, outer iterations done. reason : () int, index into ``REASONS``.
+    history : History.
+    normalised : (n, 3) the same positions in the graph's normalised frame.
+    """
+
+    positions: jax.Array
+    iterations: jax.Array
+    reason: jax.Array
+    history: History
+    normalised: jax.Array
+
+    @property
+    def reason_name(self) -> str:
+        return REASONS[int(self.reason)]
+
+
+def _volume(x, faces, face_mask):
+    a, b, c = x[faces[:, 0]], x[faces[:, 1]], x[faces[:, 2]]
+    return jnp.sum(jnp.where(face_mask, jnp.sum(a * jnp.cross(b, c), axis=1), 0.0)) / 6.0
+
+
+def _bbox_diag(x, mask):
+    big = 1e30
+    lo = jnp.min(jnp.where(mask[:, None], x, big), axis=0)
+    hi = jnp.max(jnp.where(mask[:, None], x, -big), axis=0)
+    return jnp.sqrt(jnp.sum((hi - lo) ** 2))
+
+
+def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams):
+    """One contraction solve (seed eq. 2). Returns ``(x′ (n, 3), SolveInfo)``."""
+    w = lap.cotangent_weights(x, nb)
+    wl2, wh2 = wl * wl, wh * wh
+
+    def matvec(v):
+        return lap.apply_transpose(w, nb, wl2[:, None] * lap.apply(w, nb, v)) + wh2[:, None] * v
+
+    # Preconditioner: P⁻², P = W_H + W_L^½ (−L₊) W_L^½, with L₊ the Laplacian of the clamped
+    # weights max(w, 0). For constant weights and L ⪯ 0, P² ⪰ A ⪰ P²/2 (2ab ≤ a² + b²), so the
+    # outer CG sees a condition number near 2 instead of (W_L λ_max / W_H)²; each P⁻¹ is an inner
+    # fixed-step CG on a second-order operator, whose condition is only the square root.
+    wp = jnp.maximum(w, 0.0)
+    sq = jnp.sqrt(wl)
+
+    def p_matvec(v):
+        return wh[:, None] * v - sq[:, None] * lap.apply(wp, nb, sq[:, None] * v)
+
+    p_inv_diag = 1.0 / (wh + wl * jnp.sum(wp, axis=1))
+
+    def precond(r):
+        half = fixed_pcg(p_matvec, r, p_inv_diag, p.cg_inner_iterations)
+        return fixed_pcg(p_matvec, half, p_inv_diag, p.cg_inner_iterations)
+
+    return spd_solve(matvec, wh2[:, None] * x, x, precond, tol=p.cg_tol,
+                     maxiter=p.cg_max_iterations)
+
+
+def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: ContractionParams):
+    vmask = nb.vertex_mask
+    area0 = lap.one_ring_areas(x0, nb)
+    total0 = jnp.sum(area0)
+    n_real = jnp.maximum(jnp.sum(vmask), 1)
+    # Mean face area (each face is in three one-rings).
+    h2 = total0 / (3.0 * n_real) * 1.5
+    wl_init = p.wl0 / jnp.maximum(h2, C.TINY)
+    wl = jnp.where(vmask, wl_init, 0.0)
+    wh = jnp.full_like(area0, 1.0) * p.wh0
+    vol0 = jnp.abs(_volume(x0, faces, face_mask))
+    diag0 = _bbox_diag(x0, vmask)
+
+    def body(carry, _):
+        x, wl, wh, done, reason, it, prev_ratio = carry
+        x_new, info = step(x, wl, wh, nb, p)
+        area = lap.one_ring_areas(x_new, nb)
+        ratio = jnp.sum(area) / total0
+        vratio = jnp.where(closed, jnp.abs(_volume(x_new, faces, face_mask)) / vol0, 1.0)
+        finite = jnp.all(jnp.isfinite(x_new))
+        grew = _bbox_diag(jnp.where(finite, x_new, x), vmask) > 1.05 * diag0
+        unstable = ~finite | grew
+        x_next = jnp.where(done | unstable, x, x_new)
+        new_reason = jnp.select(
+            [unstable, vratio < p.volume_ratio, ratio < p.area_ratio, ratio > prev_ratio],
+            [4, 1, 2, 5], 0)
+        stop_now = ~done & (new_reason > 0)
+        reason = jnp.where(stop_now, new_reason, reason)
+        active = ~done
+        it = it + jnp.where(active & ~unstable, 1, 0)
+        # Weight updates: W_L ← s_L·W_L (capped), W_H,i ← W_H⁰·√(A⁰/A) (capped).
+        wl_next = jnp.where(done, wl, jnp.minimum(wl * p.sl, wl_init * C.WL_CAP_FACTOR))
+        area_safe = jnp.maximum(area, area0 / C.WH_CAP**2 + C.TINY)
+        wh_new = jnp.minimum(p.wh0 * jnp.sqrt(jnp.where(vmask, area0, 1.0) / area_safe), C.WH_CAP)
+        wh_next = jnp.where(done, wh, jnp.where(vmask, wh_new, p.wh0))
+        done = done | stop_now
+        out = History(active, jnp.where(active, ratio, jnp.nan * 0), jnp.where(active, vratio, 0.0),
+                      jnp.where(active, info.iterations, 0), jnp.where(active, info.residual, 0.0))
+        return (x_next, wl_next, wh_next, done, reason, it, jnp.where(active, ratio, prev_ratio)), out
+
+    carry0 = (x0, wl, wh, jnp.bool_(False), jnp.int32(0), jnp.int32(0), jnp.asarray(1.0, x0.dtype))
+    (x, _, _, _, reason, it, _), hist = jax.lax.scan(body, carry0, None, length=p.max_iterations)
+    reason = jnp.where(reason == 0, 3, reason)
+    return x, it, reason, hist
+
+
+_contract_jit = jax.jit(_contract)
+
+
+def size_bucket(n: int) -> int:
+    """Round ``n`` up to a size bucket (steps of 1/8 of a power of two) to limit recompilation."""
+    if n <= 256:
+        return 256
+    p = 1 << (int(n - 1).bit_length() - 3)
+    return ((n + p - 1) // p) * p
+
+
+def contract(graph, params: ContractionParams | None = None, *, positions=None, jit: bool = True,
+             pad: bool = True) -> ContractionResult:
+    """Contract a mesh graph towards its curve skeleton.
+
+    Parameters
+    ----------
+    graph : MeshGraph
+        From :func:`jaxskel.load`.
+    params : ContractionParams, optional
+    positions : (n, 3) array, optional
+        Start positions in the graph's *normalised* frame (default ``graph.positions``); a JAX
+        array here is differentiable.
+    jit : bool
+        Run compiled (default) or op by op (for debugging; same result).
+    pad : bool
+        Pad ``n`` to a size bucket so that similar meshes share one compilation.
+
+    Returns
+    -------
+    ContractionResult
+
+    Warns
+    -----
+    ContractionWarning
+        When the shape did not collapse (for instance a flat open sheet); the positions are the
+        last finite iterate.
+
+    Examples
+    --------
+    >>> import jaxskel
+    >>> g = jaxskel.load(jaxskel.shapes.cylinder())
+    >>> r = jaxskel.contract(g)
+    >>> r.positions.shape == g.vertices.shape
+    True
+    """
+    p = ContractionParams() if params is None else params
+    n = graph.n
+    n_pad = size_bucket(n) if pad else n
+    r_pad = max(4, -(-graph.ring.shape[1] // 4) * 4) if pad else graph.ring.shape[1]
+    nb = lap.from_graph(graph, n_pad, r_pad)
+    x = graph.positions if positions is None else positions
+    x = jnp.zeros((n_pad, 3), dtype=jnp.asarray(x).dtype).at[:n].set(x)
+    f = graph.faces
+    f_pad = size_bucket(len(f)) if pad else len(f)
+    faces = np.zeros((f_pad, 3), np.int32)
+    faces[: len(f)] = f
+    face_mask = np.zeros(f_pad, bool)
+    face_mask[: len(f)] = True
+    closed = bool(graph.report.get("closed", False))
+    fn = _contract_jit if jit else _contract
+    if not jit:
+        with jax.disable_jit():
+            xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
+                                      jnp.bool_(closed), p)
+    else:
+        xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
+                                  jnp.bool_(closed), p)
+    xs = xs[:n]
+    result = ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
+    if not isinstance(reason, jax.core.Tracer) and REASONS[int(reason)] in ("stalled", "unstable",
+                                                                              "max_iterations"):
+        ratio = np.asarray(hist.area_ratio)[np.asarray(hist.active)]
+        last = float(ratio[-1]) if len(ratio) else 1.0
+        if last > 0.05:
+            warnings.warn(
+                f"jaxskel.contract: the shape did not collapse (stopped: {REASONS[int(reason)]}, "
+                f"area ratio {last:.3g} after {int(it)} iterations). Open or flat inputs such as a "
+                "sheet have no volume to contract; the result is the last finite iterate.",
+                ContractionWarning, stacklevel=2)
+    return result

@@ -1,0 +1,223 @@
+"""HOST clean-up of a curve-skeleton graph: merging near-duplicate nodes, pruning twigs, and the
+low-sampled segment skeleton (seed §3.1).
+
+Skeleton graphs are small (hundreds to a few thousand nodes), so plain Python over nodes is fine
+here; nothing in this module loops over mesh vertices.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import constants as C
+from .skeleton import Skeleton, trace_segments, unique_edges
+
+
+class _Graph:
+    """Mutable node graph with union-find relabelling of mesh vertices."""
+
+    def __init__(self, nodes, edges, vertex_node, radii):
+        self.nodes = np.asarray(nodes, dtype=np.float64).copy()
+        self.radii = np.asarray(radii, dtype=np.float64).copy()
+        self.vertex_node = np.asarray(vertex_node, dtype=np.int64).copy()
+        self.alive = np.ones(len(self.nodes), bool)
+        self.adj: list[set[int]] = [set() for _ in range(len(self.nodes))]
+        for a, b in unique_edges(edges).tolist():
+            self.adj[a].add(b)
+            self.adj[b].add(a)
+        self.into = np.arange(len(self.nodes))
+
+    def merge(self, keep: int, gone: int, weight_keep: float, weight_gone: float) -> None:
+        wsum = weight_keep + weight_gone
+        if wsum > 0:
+            self.nodes[keep] = (weight_keep * self.nodes[keep] + weight_gone * self.nodes[gone]) / wsum
+            self.radii[keep] = (weight_keep * self.radii[keep] + weight_gone * self.radii[gone]) / wsum
+        for nb in self.adj[gone]:
+            self.adj[nb].discard(gone)
+            if nb != keep:
+                self.adj[nb].add(keep)
+                self.adj[keep].add(nb)
+        self.adj[keep].discard(gone)
+        self.adj[gone] = set()
+        self.alive[gone] = False
+        self.into[gone] = keep
+
+    def remove(self, node: int, into: int) -> None:
+        for nb in self.adj[node]:
+            self.adj[nb].discard(node)
+        self.adj[node] = set()
+        self.alive[node] = False
+        self.into[node] = into
+
+    def result(self):
+        # Resolve merge chains, then compact.
+        into = self.into.copy()
+        for _ in range(64):
+            nxt = into[into]
+            if np.array_equal(nxt, into):
+                break
+            into = nxt
+        alive = np.flatnonzero(self.alive)
+        new = np.full(len(self.nodes), -1, dtype=np.int64)
+        new[alive] = np.arange(len(alive))
+        edges = [(new[a], new[b]) for a in alive for b in self.adj[a] if a < b]
+        edges = unique_edges(np.array(edges, dtype=np.int64).reshape(-1, 2))
+        return self.nodes[alive], edges, new[into[self.vertex_node]], self.radii[alive]
+
+
+def merge_close(nodes, edges, vertex_node, radii, relative: float = C.MERGE_RELATIVE):
+    """Merge the two ends of every edge shorter than ``relative`` × the smaller end radius,
+    unless they share a neighbour (merging those would close a triangle and lose a loop).
+
+    Returns ``(nodes, edges, vertex_node, radii)``.
+    """
+    g = _Graph(nodes, edges, vertex_node, radii)
+    count = np.bincount(g.vertex_node, minlength=len(g.nodes)).astype(np.float64)
+    e = unique_edges(edges)
+    if len(e) == 0:
+        return g.result()
+    length = np.linalg.norm(g.nodes[e[:, 0]] - g.nodes[e[:, 1]], axis=1)
+    score = length / np.maximum(np.minimum(g.radii[e[:, 0]], g.radii[e[:, 1]]), 1e-300)
+    for idx in np.argsort(score, kind="stable"):
+        if score[idx] >= relative:
+            break
+        a, b = (int(v) for v in e[idx])
+        while not g.alive[a]:
+            a = int(g.into[a])
+        while not g.alive[b]:
+            b = int(g.into[b])
+        if a == b or b not in g.adj[a]:
+            continue
+        d = np.linalg.norm(g.nodes[a] - g.nodes[b])
+        if d >= relative * min(g.radii[a], g.radii[b]) or g.adj[a] & g.adj[b]:
+            continue
+        keep, gone = (a, b) if count[a] >= count[b] else (b, a)
+        g.merge(keep, gone, count[keep], count[gone])
+        count[keep] += count[gone]
+    return g.result()
+
+
+def prune_twigs(nodes, edges, vertex_node, radii, relative: float = C.TWIG_RELATIVE):
+    """Remove leaf branches that are bumps rather than limbs.
+
+    A leaf branch runs from a degree-1 node to the first junction. It is a bump when it reaches
+    less than ``relative`` × its own radius beyond the junction's radius:
+    ``length − r_junction < relative · r_branch``. Its vertices go to the junction. Repeats until
+    nothing changes; branches of a junction-free path are never pruned.
+
+    Returns ``(nodes, edges, vertex_node, radii)``.
+    """
+    g = _Graph(nodes, edges, vertex_node, radii)
+    changed = True
+    while changed:
+        changed = False
+        leaves = [i for i in range(len(g.nodes)) if g.alive[i] and len(g.adj[i]) == 1]
+        candidates = []
+        for leaf in leaves:
+            path = [leaf]
+            prev, cur = leaf, next(iter(g.adj[leaf]))
+            length = float(np.linalg.norm(g.nodes[cur] - g.nodes[leaf]))
+            while len(g.adj[cur]) == 2:
+                path.append(cur)
+                nxt = next(v for v in g.adj[cur] if v != prev)
+                length += float(np.linalg.norm(g.nodes[nxt] - g.nodes[cur]))
+                prev, cur = cur, nxt
+            if len(g.adj[cur]) < 3:
+                continue  # a path: no junction to hang from
+            r_branch = float(np.median(g.radii[path]))
+            reach = length - g.radii[cur]
+            if reach < relative * r_branch:
+                candidates.append((reach / max(r_branch, 1e-300), path, cur))
+        # Prune the shortest twig at each junction first; re-evaluate after each round.
+        done_junctions: set[int] = set()
+        for _, path, junction in sorted(candidates, key=lambda c: c[0]):
+            if junction in done_junctions or len(g.adj[junction]) < 3:
+                continue
+            for node in path:
+                g.remove(node, junction)
+            done_junctions.add(junction)
+            changed = True
+    return g.result()
+
+
+def _douglas_peucker(points: np.ndarray, tol: np.ndarray, keep_extra) -> np.ndarray:
+    """Indices kept by Douglas–Peucker with per-point tolerance, plus any point for which
+    ``keep_extra(i, j)`` says the chord i→j is not acceptable."""
+    keep = np.zeros(len(points), bool)
+    keep[[0, -1]] = True
+    stack = [(0, len(points) - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j <= i + 1:
+            continue
+        a, b = points[i], points[j]
+        ab = b - a
+        L2 = float(ab @ ab)
+        p = points[i + 1:j]
+        u = np.clip(((p - a) @ ab) / L2, 0, 1) if L2 > 0 else np.zeros(len(p))
+        d = np.linalg.norm(p - (a + u[:, None] * ab), axis=1)
+        far = int(np.argmax(d / tol[i + 1:j]))
+        if d[far] > tol[i + 1 + far] or not keep_extra(i, j):
+            m = i + 1 + far
+            keep[m] = True
+            stack += [(i, m), (m, j)]
+    return np.flatnonzero(keep)
+
+
+def segment_skeleton(skel: Skeleton, points: np.ndarray, inside=None,
+                     tolerance: float = 0.5) -> Skeleton:
+    """Low-sampled segment skeleton: nodes at ends, junctions and bends.
+
+    Each segment's polyline is simplified by Douglas–Peucker with tolerance ``tolerance`` × the
+    local radius; a chord is also split when ``inside`` reports that part of it leaves the model
+    (seed §3.1: "checking for intersection of skeleton segments with surface of the model").
+
+    Parameters
+    ----------
+    skel : Skeleton
+    points : (N, 3)
+        The input vertices.
+    inside : callable, optional
+        ``inside(points (m, 3)) -> (m,) bool``; without it only the bend tolerance applies.
+    tolerance : float
+        Relative to the node radii.
+    """
+    k = len(skel.nodes)
+    kept = np.zeros(k, bool)
+    # For every old node, the kept node it maps to (by arc length along its segment).
+    remap = np.arange(k)
+    new_edges = []
+    for seg in skel.segments:
+        if len(seg) == 1:
+            kept[seg[0]] = True
+            continue
+        pts = skel.nodes[seg]
+        tol = tolerance * np.maximum(skel.radii[seg], 1e-12)
+
+        def chord_ok(i, j, pts=pts):
+            if inside is None:
+                return True
+            s = np.linspace(0, 1, 9)[1:-1]
+            return bool(np.all(inside(pts[i] + s[:, None] * (pts[j] - pts[i]))))
+
+        idx = _douglas_peucker(pts, tol, chord_ok)
+        kept[seg[idx]] = True
+        arc = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        # Nearest kept node along the segment, by arc length (ends stay where they are).
+        nearest = idx[np.argmin(np.abs(arc[:, None] - arc[idx][None, :]), axis=1)]
+        inner = seg[1:-1]
+        remap[inner] = seg[nearest[1:-1]]
+        new_edges += [(seg[a], seg[b]) for a, b in zip(idx[:-1], idx[1:], strict=True)]
+    kept_idx = np.flatnonzero(kept)
+    new_id = np.full(k, -1, dtype=np.int64)
+    new_id[kept_idx] = np.arange(len(kept_idx))
+    edges = unique_edges(new_id[np.array(new_edges, dtype=np.int64).reshape(-1, 2)])
+    vertex_node = new_id[remap[skel.vertex_node]]
+    root = int(new_id[skel.root]) if skel.root >= 0 and new_id[skel.root] >= 0 else None
+    out = Skeleton.from_graph(skel.nodes[kept_idx], edges, vertex_node, points, root=root,
+                              params=skel.params, timings=skel.timings,
+                              diagnostics={**skel.diagnostics, "segment_skeleton": True})
+    return out
+
+
+__all__ = ["merge_close", "prune_twigs", "segment_skeleton", "trace_segments"]

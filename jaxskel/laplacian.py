@@ -1,0 +1,141 @@
+"""JIT cotangent Laplacian (seed eq. 1) over fixed padded neighbourhoods, applied matrix-free.
+
+All functions are pure functions of positions and the fixed arrays of a :class:`Neighbourhoods`;
+they trace once per shape and stay finite (values and gradients) on degenerate triangles.
+
+Conventions: ``(L x)_i = Σ_k w_ik (x_{ring[i,k]} − x_i)``, so ``L·1 = 0`` and, on a closed mesh
+with consistent slots, ``L`` is symmetric negative semi-definite.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import constants as C
+
+
+class Neighbourhoods(NamedTuple):
+    """Fixed arrays the kernels read (a pytree of arrays; build with :func:`from_graph`).
+
+    ring : (n, R) int32, ring_mask : (n, R) bool, opposite : (n, R, P) int32,
+    opposite_mask : (n, R, P) bool, ring_bias : (n, R) float, vertex_mask : (n,) bool
+    (False on rows added to pad ``n`` to a size bucket).
+    """
+
+    ring: jax.Array
+    ring_mask: jax.Array
+    opposite: jax.Array
+    opposite_mask: jax.Array
+    ring_bias: jax.Array
+    vertex_mask: jax.Array
+
+
+def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None) -> Neighbourhoods:
+    """Host: the kernel arrays of a :class:`~jaxskel.meshgraph.MeshGraph`, padded.
+
+    Padding rows (``n ≤ i < n_pad``) and slots are masked out and point at their own row.
+    """
+    n, R = graph.ring.shape
+    P = graph.opposite.shape[2]
+    n_pad = n if n_pad is None else n_pad
+    r_pad = R if r_pad is None else r_pad
+    ring = np.repeat(np.arange(n_pad, dtype=np.int32)[:, None], r_pad, axis=1)
+    ring[:n, :R] = graph.ring
+    ring_mask = np.zeros((n_pad, r_pad), bool)
+    ring_mask[:n, :R] = graph.ring_mask
+    opposite = np.repeat(ring[:, :, None], P, axis=2)
+    opposite[:] = np.arange(n_pad, dtype=np.int32)[:, None, None]
+    opposite[:n, :R] = graph.opposite
+    opposite_mask = np.zeros((n_pad, r_pad, P), bool)
+    opposite_mask[:n, :R] = graph.opposite_mask
+    bias = np.zeros((n_pad, r_pad))
+    bias[:n, :R] = graph.ring_bias
+    vmask = np.zeros(n_pad, bool)
+    vmask[:n] = True
+    return Neighbourhoods(
+        jnp.asarray(ring), jnp.asarray(ring_mask), jnp.asarray(opposite),
+        jnp.asarray(opposite_mask), jnp.asarray(bias), jnp.asarray(vmask),
+    )
+
+
+def _safe_norm(v: jax.Array, axis: int = -1) -> jax.Array:
+    """‖v‖ with a finite gradient at 0 (jax-md's safe_mask idea)."""
+    sq = jnp.sum(v * v, axis=axis)
+    safe = jnp.where(sq > C.TINY, sq, 1.0)
+    return jnp.where(sq > C.TINY, jnp.sqrt(safe), 0.0)
+
+
+def _triangles(x: jax.Array, nb: Neighbourhoods):
+    """Edge vectors of every slot triangle (i, j, o): ``(o→i, o→j)``, each (n, R, P, 3)."""
+    xi = x[:, None, None, :]
+    xj = x[nb.ring][:, :, None, :]
+    xo = x[nb.opposite]
+    return xi - xo, xj - xo
+
+
+def cotangent_weights(x: jax.Array, nb: Neighbourhoods) -> jax.Array:
+    """Slot weights ``w_ik = Σ_p cot∠(i o_p j) + bias`` (seed eq. 1).
+
+    Parameters
+    ----------
+    x : (n, 3) float
+        Current positions.
+    nb : Neighbourhoods
+
+    Returns
+    -------
+    (n, R) float
+        Zero on padded slots.
+
+    Notes
+    -----
+    Departs from the seed: instead of collapsing zero-area faces to a point, cotangents are
+    computed as ``a·b / max(‖a×b‖, ε‖a‖‖b‖)`` and clipped to ``±COT_MAX``. A collapsing face then
+    ties its edge with a large but finite weight, and gradients stay finite.
+    """
+    a, b = _triangles(x, nb)
+    dot = jnp.sum(a * b, axis=-1)
+    cross = _safe_norm(jnp.cross(a, b))
+    scale = _safe_norm(a) * _safe_norm(b)
+    denom = jnp.maximum(cross, scale / C.COT_MAX) + C.TINY
+    cot = jnp.clip(dot / denom, -C.COT_MAX, C.COT_MAX)
+    cot = jnp.where(nb.opposite_mask, cot, 0.0)
+    w = jnp.clip(jnp.sum(cot, axis=-1), C.W_MIN, C.W_MAX) + nb.ring_bias
+    return jnp.where(nb.ring_mask, w, 0.0)
+
+
+def one_ring_areas(x: jax.Array, nb: Neighbourhoods) -> jax.Array:
+    """(n,) area of the triangles around each vertex (each counted once)."""
+    a, b = _triangles(x, nb)
+    area = 0.5 * _safe_norm(jnp.cross(a, b))
+    # Each triangle (i, j, o) is seen from two slots of row i: (j, o) and (o, j).
+    return 0.5 * jnp.sum(jnp.where(nb.opposite_mask, area, 0.0), axis=(1, 2))
+
+
+def apply(w: jax.Array, nb: Neighbourhoods, x: jax.Array) -> jax.Array:
+    """``L x`` for ``x`` of shape (n, d): gathers only."""
+    return jnp.einsum("nr,nrd->nd", w, x[nb.ring]) - jnp.sum(w, axis=1)[:, None] * x
+
+
+def apply_transpose(w: jax.Array, nb: Neighbourhoods, y: jax.Array) -> jax.Array:
+    """``Lᵀ y`` for ``y`` of shape (n, d): one segment sum over the slots."""
+    n, R = w.shape
+    contrib = (w[:, :, None] * y[:, None, :]).reshape(n * R, -1)
+    scattered = jax.ops.segment_sum(contrib, nb.ring.reshape(-1), num_segments=n)
+    return scattered - jnp.sum(w, axis=1)[:, None] * y
+
+
+def normal_diagonal(w: jax.Array, nb: Neighbourhoods, wl2: jax.Array) -> jax.Array:
+    """(n,) diagonal of ``Lᵀ diag(wl2) L`` (for the Jacobi preconditioner).
+
+    ``(LᵀDL)_jj = D_j (Σ_k w_jk)² + Σ_{(i,k): ring[i,k]=j} D_i w_ik²``.
+    """
+    n = w.shape[0]
+    own = wl2 * jnp.sum(w, axis=1) ** 2
+    other = jax.ops.segment_sum((wl2[:, None] * w * w).reshape(-1), nb.ring.reshape(-1),
+                                num_segments=n)
+    return own + other

@@ -1,0 +1,338 @@
+"""HOST graph conversion (seed §3.1, "Graph Conversion"): clean the input, bridge touching
+components, drop spurious edges, normalise scale, and fix the padded neighbourhoods the jitted
+kernels use unchanged through every contraction iteration.
+
+The neighbourhood of vertex ``i`` is a padded row of *slots*. Slot ``(i, k)`` names a neighbour
+``j = ring[i, k]`` and up to ``P`` vertices ``o = opposite[i, k, p]`` such that ``(i, j, o)`` is a
+triangle. The cotangent weight of the slot is ``Σ_p cot∠(i o j) + ring_bias[i, k]`` (seed eq. 1),
+which the kernels recompute from the current positions. Meshes fill the opposites from their faces
+(so the operator is symmetric); point clouds fill them from local Delaunay rings; bridge edges
+between components have no opposites and a constant ``ring_bias``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from . import constants as C
+from .errors import InputError
+from .io import read_mesh
+
+#: At most this many triangles per edge contribute opposite angles; the rest of a non-manifold
+#: fan is ignored (such inputs are better served by the point path).
+MAX_OPPOSITES = 4
+
+
+@dataclass(frozen=True, eq=False)
+class MeshGraph:
+    """A cleaned mesh with fixed padded neighbourhoods, in normalised coordinates.
+
+    Attributes
+    ----------
+    positions : (n, 3) float64
+        Graph vertices, centred on their mean and divided by their RMS radius (unit-free).
+    faces : (F, 3) int64
+        Triangles over ``positions``, consistently indexed, no duplicates or degenerates.
+    ring : (n, R) int32
+        Neighbour of each slot; padded slots point at the row's own vertex.
+    ring_mask : (n, R) bool
+    opposite : (n, R, P) int32
+        Third vertices of the triangles on each slot's edge; padding points at the row's vertex.
+    opposite_mask : (n, R, P) bool
+    ring_bias : (n, R) float64
+        Constant weight added to each slot (non-zero on bridge edges only).
+    center : (3,) float64
+    scale : float
+        ``input units = positions * scale + center``.
+    input_vertices : (N, 3) float64
+        The input's vertices, untouched, in its units and order.
+    vertex_of_input : (N,) int64
+        Graph vertex of each input vertex (welded duplicates share one; unreferenced vertices take
+        the nearest graph vertex).
+    bridges : (B, 2) int64
+        Edges added between nearly touching components.
+    report : dict
+        What cleaning did: counts of welded, degenerate, duplicate, spurious-edge faces, components.
+    """
+
+    positions: np.ndarray
+    faces: np.ndarray
+    ring: np.ndarray
+    ring_mask: np.ndarray
+    opposite: np.ndarray
+    opposite_mask: np.ndarray
+    ring_bias: np.ndarray
+    center: np.ndarray
+    scale: float
+    input_vertices: np.ndarray
+    vertex_of_input: np.ndarray
+    bridges: np.ndarray
+    report: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        """Number of graph vertices."""
+        return len(self.positions)
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """(n, 3) float64 graph vertices in the input's units."""
+        return self.positions * self.scale + self.center
+
+    def to_input_units(self, points: np.ndarray) -> np.ndarray:
+        """Map ``(..., 3)`` normalised coordinates back to the input's units."""
+        return np.asarray(points) * self.scale + self.center
+
+    def edges(self) -> np.ndarray:
+        """(E, 2) int64 unique undirected edges of the neighbourhood graph (faces and bridges)."""
+        i = np.repeat(np.arange(self.n), self.ring.shape[1])[self.ring_mask.ravel()]
+        j = self.ring[self.ring_mask].astype(np.int64)
+        keep = i < j
+        return np.stack([i[keep], j[keep]], axis=1)
+
+
+def _weld(vertices: np.ndarray, tol: float) -> np.ndarray:
+    """Map each vertex to a representative among vertices closer than ``tol`` (transitively)."""
+    pairs = cKDTree(vertices).query_pairs(tol, output_type="ndarray")
+    n = len(vertices)
+    if len(pairs) == 0:
+        return np.arange(n)
+    adj = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(adj, directed=False)
+    # Representative = lowest original index in the group, so the map is order-stable.
+    rep = np.full(label.max() + 1, n, dtype=np.int64)
+    np.minimum.at(rep, label, np.arange(n))
+    return rep[label]
+
+
+def _face_areas(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+
+
+def _undirected_edges(faces: np.ndarray):
+    """Edges of the faces: ``(keys (E,2), inverse (3F,), opposite (3F,))`` per face corner."""
+    a = faces[:, [0, 1, 2]].ravel()
+    b = faces[:, [1, 2, 0]].ravel()
+    o = faces[:, [2, 0, 1]].ravel()
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    keys, inverse = np.unique(np.stack([lo, hi], axis=1), axis=0, return_inverse=True)
+    return keys, inverse.ravel(), o
+
+
+def _spurious_faces(v: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Faces holding an edge far longer than the other edges at both of its ends (seed §3.1)."""
+    keys, inverse, _ = _undirected_edges(faces)
+    length = np.linalg.norm(v[keys[:, 0]] - v[keys[:, 1]], axis=1)
+    loglen = np.log(np.maximum(length, 1e-300))
+    n = len(v)
+    deg = np.bincount(keys.ravel(), minlength=n).astype(np.float64)
+    s = np.bincount(keys.ravel(), weights=np.repeat(loglen, 2), minlength=n)
+    # Geometric mean of the *other* edges at each end.
+    others = np.maximum(deg[keys] - 1.0, 1.0)
+    gm = np.exp((s[keys] - loglen[:, None]) / others)
+    lonely = (deg[keys] <= 1.0).any(axis=1)
+    bad_edge = (length > C.SPURIOUS_EDGE_RELATIVE * gm.max(axis=1)) & ~lonely
+    return bad_edge[inverse].reshape(-1, 3).any(axis=1)
+
+
+def _bridges(v: np.ndarray, faces: np.ndarray, keys: np.ndarray) -> tuple[np.ndarray, int]:
+    """Edges between vertices of different components that nearly touch."""
+    n = len(v)
+    adj = sp.coo_matrix((np.ones(len(keys)), (keys[:, 0], keys[:, 1])), shape=(n, n))
+    ncomp, label = connected_components(adj, directed=False)
+    if ncomp == 1:
+        return np.zeros((0, 2), np.int64), 1
+    length = np.linalg.norm(v[keys[:, 0]] - v[keys[:, 1]], axis=1)
+    deg = np.bincount(keys.ravel(), minlength=n)
+    local = np.bincount(keys.ravel(), weights=np.repeat(length, 2), minlength=n) / np.maximum(deg, 1)
+    radius = C.BRIDGE_GAP_RELATIVE * local.max()
+    pairs = cKDTree(v).query_pairs(radius, output_type="ndarray")
+    if len(pairs) == 0:
+        return np.zeros((0, 2), np.int64), ncomp
+    i, j = pairs[:, 0], pairs[:, 1]
+    gap = np.linalg.norm(v[i] - v[j], axis=1)
+    ok = (label[i] != label[j]) & (gap < C.BRIDGE_GAP_RELATIVE * 0.5 * (local[i] + local[j]))
+    pairs = np.sort(pairs[ok], axis=1)
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    adj2 = sp.coo_matrix(
+        (np.ones(len(keys) + len(pairs)), (np.r_[keys[:, 0], pairs[:, 0]], np.r_[keys[:, 1], pairs[:, 1]])),
+        shape=(n, n),
+    )
+    return pairs.astype(np.int64), int(connected_components(adj2, directed=False)[0])
+
+
+def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: float):
+    """Fixed padded slots over faces plus extra (bridge) edges.
+
+    Returns
+    -------
+    ring, ring_mask, opposite, opposite_mask, ring_bias : see :class:`MeshGraph`.
+    """
+    keys, inverse, opp = _undirected_edges(faces) if len(faces) else (
+        np.zeros((0, 2), np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
+    ne = len(keys)
+    # Opposites per undirected edge, ranked within the edge.
+    order = np.argsort(inverse, kind="stable")
+    e_sorted = inverse[order]
+    start = np.searchsorted(e_sorted, np.arange(ne))
+    rank = np.arange(len(order)) - start[e_sorted]
+    count = np.bincount(inverse, minlength=ne)
+    P = int(min(max(2, count.max(initial=0)), MAX_OPPOSITES))
+    keep = rank < P
+    edge_opp = np.full((ne + len(extra_edges), P), -1, dtype=np.int64)
+    edge_opp[e_sorted[keep], rank[keep]] = opp[order][keep]
+    all_keys = np.concatenate([keys, extra_edges.reshape(-1, 2)]) if len(extra_edges) else keys
+    edge_bias = np.zeros(len(all_keys))
+    edge_bias[ne:] = bias
+    # Directed slots: each undirected edge gives i->j and j->i sharing the same opposites.
+    src = np.concatenate([all_keys[:, 0], all_keys[:, 1]])
+    dst = np.concatenate([all_keys[:, 1], all_keys[:, 0]])
+    sopp = np.concatenate([edge_opp, edge_opp])
+    sbias = np.concatenate([edge_bias, edge_bias])
+    order = np.lexsort((dst, src))
+    src, dst, sopp, sbias = src[order], dst[order], sopp[order], sbias[order]
+    rowstart = np.searchsorted(src, np.arange(n))
+    slot = np.arange(len(src)) - rowstart[src]
+    R = int(max(1, slot.max(initial=0) + 1))
+    self_idx = np.arange(n)
+    ring = np.repeat(self_idx[:, None], R, axis=1)
+    ring_mask = np.zeros((n, R), bool)
+    ring_bias = np.zeros((n, R))
+    opposite = np.repeat(self_idx[:, None, None], R, axis=1).repeat(P, axis=2)
+    ring[src, slot] = dst
+    ring_mask[src, slot] = True
+    ring_bias[src, slot] = sbias
+    has = sopp >= 0
+    fill = np.where(has, sopp, src[:, None])
+    opposite[src, slot] = fill
+    opposite_mask = np.zeros((n, R, P), bool)
+    opposite_mask[src, slot] = has
+    return (ring.astype(np.int32), ring_mask, opposite.astype(np.int32), opposite_mask, ring_bias)
+
+
+def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True) -> MeshGraph:
+    """Clean a validated triangle mesh and fix its neighbourhoods.
+
+    Parameters
+    ----------
+    vertices : (N, 3) float64
+        In any units.
+    faces : (F, 3) int64
+    bridge : bool
+        Join nearly touching components with bridge edges.
+
+    Returns
+    -------
+    MeshGraph
+    """
+    report: dict = {"input_vertices": len(vertices), "input_faces": len(faces)}
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    diag = float(np.linalg.norm(hi - lo))
+    if not diag > 0:
+        raise InputError(
+            "jaxskel.load: all vertices coincide; there is no shape to skeletonize."
+        )
+    rep = _weld(vertices, C.WELD_RELATIVE * diag)
+    report["welded"] = int((rep != np.arange(len(vertices))).sum())
+    f = rep[faces]
+    # Degenerate faces: repeated indices after welding, or (near) zero area.
+    degenerate = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+    degenerate |= _face_areas(vertices, f) <= C.DEGENERATE_AREA_RELATIVE * diag**2
+    f = f[~degenerate]
+    report["degenerate_faces"] = int(degenerate.sum())
+    # Duplicate faces (same vertex set, either orientation): keep the first.
+    _, first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+    report["duplicate_faces"] = int(len(f) - len(first))
+    f = f[np.sort(first)]
+    if len(f):
+        bad = _spurious_faces(vertices, f)
+        report["spurious_edge_faces"] = int(bad.sum())
+        f = f[~bad]
+    if len(f) == 0:
+        raise InputError(
+            "jaxskel.load: no usable triangle remains after removing degenerate and duplicate "
+            "faces. The mesh has no area to contract."
+        )
+    used = np.unique(f)
+    graph_of_vertex = np.full(len(vertices), -1, dtype=np.int64)
+    graph_of_vertex[used] = np.arange(len(used))
+    faces_g = graph_of_vertex[f]
+    pos = vertices[used]
+    # Every input vertex maps to a graph vertex: welded ones through their representative,
+    # unreferenced ones to the nearest graph vertex.
+    vertex_of_input = graph_of_vertex[rep]
+    missing = vertex_of_input < 0
+    report["unreferenced_vertices"] = int(missing.sum())
+    if missing.any():
+        vertex_of_input[missing] = cKDTree(pos).query(vertices[missing])[1]
+    center = pos.mean(axis=0)
+    scale = float(np.sqrt(np.mean(np.sum((pos - center) ** 2, axis=1))))
+    positions = (pos - center) / scale
+    keys, inverse, _ = _undirected_edges(faces_g)
+    per_edge = np.bincount(inverse, minlength=len(keys))
+    directed = np.unique(faces_g[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=0)
+    # Closed and consistently oriented: every edge in two faces, every half-edge once.
+    report["closed"] = bool(np.all(per_edge == 2) and len(directed) == 3 * len(faces_g))
+    if bridge:
+        bridges, ncomp = _bridges(positions, faces_g, keys)
+    else:
+        bridges = np.zeros((0, 2), np.int64)
+        n = len(positions)
+        adj = sp.coo_matrix((np.ones(len(keys)), (keys[:, 0], keys[:, 1])), shape=(n, n))
+        ncomp = int(connected_components(adj, directed=False)[0])
+    report["bridges"] = len(bridges)
+    report["components"] = ncomp
+    ring, ring_mask, opposite, opposite_mask, ring_bias = neighbourhoods(
+        len(positions), faces_g, bridges, C.BRIDGE_WEIGHT
+    )
+    return MeshGraph(
+        positions=positions,
+        faces=faces_g,
+        ring=ring,
+        ring_mask=ring_mask,
+        opposite=opposite,
+        opposite_mask=opposite_mask,
+        ring_bias=ring_bias,
+        center=center,
+        scale=scale,
+        input_vertices=vertices,
+        vertex_of_input=vertex_of_input,
+        bridges=bridges,
+        report=report,
+    )
+
+
+def load(source, *, bridge: bool = True) -> MeshGraph:
+    """Read and convert any triangle mesh into a :class:`MeshGraph`.
+
+    Parameters
+    ----------
+    source : path, trimesh.Trimesh, (vertices (N, 3), faces (F, 3)) or MeshGraph
+    bridge : bool
+        Join components that nearly touch (gap below half the local edge length).
+
+    Returns
+    -------
+    MeshGraph
+
+    Raises
+    ------
+    InputError
+        On unreadable or empty input, missing faces, non-finite coordinates, bad indices.
+
+    Examples
+    --------
+    >>> import jaxskel, trimesh
+    >>> g = jaxskel.load(trimesh.creation.icosphere(subdivisions=2))
+    >>> g.positions.shape, g.ring.shape[0]
+    ((162, 3), 162)
+    """
+    if isinstance(source, MeshGraph):
+        return source
+    vertices, faces = read_mesh(source, "jaxskel.load")
+    return build(vertices, faces, bridge=bridge)

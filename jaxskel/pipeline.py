@@ -1,0 +1,147 @@
+"""HOST the whole extraction: load → contract → connectivity surgery → embedding refinement →
+merge and prune → Skeleton (seed §3.1), with timings per stage and progress on stderr.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import jax
+import numpy as np
+
+from .contraction import REASONS, ContractionParams, contract
+from .curve import merge_close, prune_twigs, segment_skeleton
+from .meshgraph import MeshGraph, load
+from .simplify import collapse, refine_embedding
+from .skeleton import Skeleton
+
+
+@dataclass
+class Progress:
+    """Writes one line per stage to stderr unless ``quiet``."""
+
+    quiet: bool = False
+    stream: object = None
+
+    def __call__(self, message: str) -> None:
+        if not self.quiet:
+            print(f"[jaxskel] {message}", file=self.stream or sys.stderr, flush=True)  # noqa: T201
+
+
+def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple[Skeleton, dict]:
+    """Connectivity surgery on a contracted graph, then refinement, merging and pruning.
+
+    Parameters
+    ----------
+    graph : MeshGraph
+    contracted : (n, 3) float
+        Contracted positions in the graph's normalised frame.
+
+    Returns
+    -------
+    skeleton : Skeleton
+        In the input's units, over the input's vertices.
+    info : dict
+        Collapse rounds and node counts before and after clean-up.
+    """
+    contracted = np.asarray(contracted, dtype=np.float64)
+    col = collapse(contracted, graph.faces)
+    nodes = refine_embedding(col.node_of_vertex, col.nodes, contracted, graph.positions)
+    nodes_in = graph.to_input_units(nodes)
+    vertex_node = col.node_of_vertex[graph.vertex_of_input]
+    points = graph.input_vertices
+    base = Skeleton.from_graph(nodes_in, col.edges, vertex_node, points)
+    info = {"collapse_rounds": int(col.rounds), "nodes_collapsed": len(col.nodes)}
+    nodes_in, edges, vertex_node, radii = merge_close(base.nodes, base.edges, base.vertex_node,
+                                                      base.radii)
+    nodes_in, edges, vertex_node, radii = prune_twigs(nodes_in, edges, vertex_node, radii)
+    info["nodes"] = len(nodes_in)
+    return Skeleton.from_graph(nodes_in, edges, vertex_node, points), info
+
+
+def skeletonize(source, params: ContractionParams | None = None, *, segments: bool = False,
+                quiet: bool = True, bridge: bool = True) -> Skeleton:
+    """Extract the curve skeleton of a triangle mesh.
+
+    Parameters
+    ----------
+    source : path, trimesh.Trimesh, (vertices (N, 3), faces (F, 3)) or MeshGraph
+    params : ContractionParams, optional
+    segments : bool
+        Return the low-sampled segment skeleton (nodes at ends, junctions and bends only).
+    quiet : bool
+        No progress lines on stderr.
+    bridge : bool
+        Join nearly touching components before contracting.
+
+    Returns
+    -------
+    Skeleton
+        Coordinates in the input's units; ``vertex_node`` covers every input vertex.
+
+    Examples
+    --------
+    >>> import jaxskel
+    >>> skel = jaxskel.skeletonize(jaxskel.shapes.torus())
+    >>> skel.cycle_rank
+    1
+    """
+    say = Progress(quiet)
+    p = ContractionParams() if params is None else params
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    graph = load(source, bridge=bridge)
+    timings["load"] = time.perf_counter() - t0
+    say(f"graph: {graph.n} vertices, {len(graph.faces)} faces, {graph.report['components']} "
+        f"component(s), {graph.report['bridges']} bridge(s)")
+
+    t = time.perf_counter()
+    result = contract(graph, p)
+    contracted = np.asarray(jax.block_until_ready(result.normalised))
+    timings["contract"] = time.perf_counter() - t
+    hist = result.history
+    active = np.asarray(hist.active)
+    for i in np.flatnonzero(active):
+        say(f"contraction {i + 1}: area ratio {float(hist.area_ratio[i]):.3g}, volume ratio "
+            f"{float(hist.volume_ratio[i]):.3g}, CG {int(hist.cg_iterations[i])} iterations, "
+            f"residual {float(hist.cg_residual[i]):.2g}")
+    say(f"contraction stopped: {result.reason_name} after {int(result.iterations)} iterations "
+        f"({timings['contract']:.2f} s)")
+
+    t = time.perf_counter()
+    skel, info = skeleton_from_contraction(graph, contracted)
+    timings["skeleton"] = time.perf_counter() - t
+    if segments:
+        t = time.perf_counter()
+        from .quality import inside
+
+        verts, faces = graph.vertices, graph.faces
+        skel = segment_skeleton(skel, graph.input_vertices,
+                                inside=(lambda q: inside(verts, faces, q))
+                                if graph.report.get("closed") else None)
+        timings["segments"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+    say(f"skeleton: {len(skel.nodes)} nodes, {len(skel.edges)} edges, {len(skel.leaves)} leaves, "
+        f"cycle rank {skel.cycle_rank} ({timings['total']:.2f} s in all)")
+    diagnostics = {
+        "contraction_iterations": int(result.iterations),
+        "contraction_reason": REASONS[int(result.reason)],
+        "area_ratio": [float(a) for a in np.asarray(hist.area_ratio)[active]],
+        "volume_ratio": [float(a) for a in np.asarray(hist.volume_ratio)[active]],
+        "cg_iterations": [int(a) for a in np.asarray(hist.cg_iterations)[active]],
+        "cg_residual": [float(a) for a in np.asarray(hist.cg_residual)[active]],
+        "graph": {k: (bool(v) if isinstance(v, (bool, np.bool_)) else int(v))
+                  for k, v in graph.report.items()},
+        **info,
+    }
+    return skel.with_(params={k: v for k, v in _params_dict(p).items()}, timings=timings,
+                      diagnostics=diagnostics)
+
+
+def _params_dict(p: ContractionParams) -> dict:
+    import dataclasses
+
+    return {f.name: (float(getattr(p, f.name)) if not f.metadata.get("static")
+                     else getattr(p, f.name)) for f in dataclasses.fields(p)}

@@ -1,0 +1,545 @@
+"""Connectivity surgery: turn a contracted mesh into a curve skeleton (Au et al. 2008 §4.1-4.2).
+
+HOST code (numpy). A contracted mesh has almost no volume: its vertices lie close to a curve, but
+it is still a triangulated surface. :func:`collapse` removes every triangle by half-edge collapses
+ordered by Au's cost F = w_a·F_a + w_b·F_b, and keeps what is left, a graph, as the skeleton.
+:func:`refine_embedding` moves the nodes back towards the centre of the original surface.
+
+Au et al. collapse one edge at a time from a priority queue. Here the collapses are applied in
+*rounds*: every round prices every candidate half-edge at once, picks a large set of collapses
+that are local minima of the cost and do not interact, and applies them together with array
+relabelling. The number of rounds grows slowly with the mesh size (a few dozen for a million
+vertices) and nothing loops over vertices in Python.
+
+Why the rounds give the same kind of result as the sequential algorithm: a half-edge collapse
+i → j only changes the edges and faces at i, and what it merges is decided by the common
+neighbours of i and j. Two collapses i → j and i' → j' are accepted in the same round only if
+neither source lies in the closed neighbourhood of the other's edge (i' ∉ N[i] ∪ N[j] and
+i ∉ N[i'] ∪ N[j']). Then applying them together equals applying them one after the other, in
+either order, and each merges exactly what it would merge alone, so a round never shortens a cycle
+that no single collapse of the round shortens (two collapses on opposite corners of one 4-cycle,
+for example, are never taken together). Which cycles die is decided by the cost, as in Au et al.:
+the cheapest collapse of every neighbourhood goes first, and collapses across a contracted tube
+(short edges, lines through the tube's axis) cost orders of magnitude less than collapses along
+it, so the tiny meridian loops of a tube disappear and the long loops around a handle stay.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["Collapse", "collapse", "refine_embedding"]
+
+# --- tolerances ------------------------------------------------------------------------------
+#: Edges shorter than this (in units of the mean edge length of the input) have no direction and
+#: add nothing to the shape quadrics: Au's K matrix needs a unit edge vector.
+ZERO_EDGE_RELATIVE = 1e-12
+#: Upper bound on the greedy passes that build one round's set of collapses. Each pass accepts the
+#: collapses that are cheapest among the still undecided ones around them; the set is usually
+#: maximal after 4-6 passes, and later passes add little.
+MAX_PASSES = 4
+
+_NONE = np.iinfo(np.int64).max
+_LOW32 = np.int64(0xFFFFFFFF)
+
+
+@dataclass(frozen=True)
+class Collapse:
+    """The curve skeleton left when every triangle of a contracted mesh has been collapsed.
+
+    Attributes
+    ----------
+    node_of_vertex : (n,) int64
+        Skeleton node, in ``[0, K)``, into which each mesh vertex was collapsed.
+    nodes : (K, 3) float64
+        Node positions in contracted space: each node sits where its surviving vertex sits in
+        ``contracted``. Nodes are ordered by the index of their surviving vertex.
+    edges : (E, 2) int64
+        Unique undirected skeleton edges, ``edges[:, 0] < edges[:, 1]``, without self loops,
+        sorted lexicographically.
+    rounds : int
+        Number of collapse rounds performed.
+    """
+
+    node_of_vertex: np.ndarray
+    nodes: np.ndarray
+    edges: np.ndarray
+    rounds: int
+
+
+def collapse(
+    contracted: np.ndarray,
+    faces: np.ndarray,
+    *,
+    shape_weight: float = 1.0,
+    sampling_weight: float = 0.1,
+) -> Collapse:
+    """Collapse a contracted triangle mesh into a curve skeleton (Au et al. 2008 §4.1).
+
+    The cost of the half-edge collapse i → j (i merges into j, j keeps its position) is
+    ``F = shape_weight·F_a + sampling_weight·F_b`` with
+
+    - the shape cost ``F_a = p_jᵀ (Q_i + Q_j) p_j``, ``p_j = (v_j, 1)``, where
+      ``Q_i = Σ_{k ∈ N(i)} K_ikᵀ K_ik`` and ``K_ik = [[â×], −(â × v_i)]`` (3×4) for the unit
+      edge direction ``â = (v_k − v_i)/‖v_k − v_i‖``; ``p_jᵀ K_ikᵀ K_ik p_j`` is the squared
+      distance of ``v_j`` from the line through the edge (i, k). After the collapse
+      ``Q_j ← Q_i + Q_j``;
+    - the sampling cost ``F_b = ‖v_i − v_j‖ · Σ_{k ∈ N(i)} ‖v_i − v_k‖``, which keeps the nodes
+      evenly spaced.
+
+    Only edges that belong to at least one triangle are collapsed. A collapse redirects the edges
+    and faces of i to j, turns the faces that contain both i and j into edges, and removes
+    duplicate edges and faces. Collapsing stops when no triangle is left; the remaining edges are
+    the skeleton.
+
+    Departures from Au et al.: collapses are applied in rounds of non-interacting local minima
+    instead of one at a time from a global queue (see the module docstring), and costs are
+    compared at single precision (about 7 significant digits) with exact ties broken by vertex
+    index, so the result does not depend on the input's vertex order except through such ties.
+
+    Parameters
+    ----------
+    contracted : (n, 3) float
+        Vertex positions of the contracted mesh (any length unit).
+    faces : (m, 3) int
+        Triangles as vertex indices. Repeated or degenerate triangles are allowed: a triangle
+        with a repeated vertex contributes its edge. Orientation is ignored.
+    shape_weight : float, optional
+        ``w_a``, weight of the shape cost (Au et al.: 1.0).
+    sampling_weight : float, optional
+        ``w_b``, weight of the sampling cost (Au et al.: 0.1).
+
+    Returns
+    -------
+    Collapse
+        ``node_of_vertex`` (n,), ``nodes`` (K, 3), ``edges`` (E, 2) and ``rounds``.
+
+    Raises
+    ------
+    InputError
+        If the arrays have the wrong shape, contain non-finite positions or out-of-range
+        indices, or a weight is negative.
+
+    Examples
+    --------
+    A tetrahedron squeezed towards a segment collapses to a short path:
+
+    >>> import numpy as np
+    >>> v = np.array([[0.0, 0, 0], [1, 0.01, 0], [2, 0, 0.01], [3, 0, 0]])
+    >>> f = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+    >>> c = collapse(v, f)
+    >>> c.nodes.shape[0] == c.edges.shape[0] + 1  # a tree
+    True
+    """
+    pos, tri = _validate(contracted, faces, shape_weight, sampling_weight)
+    n = pos.shape[0]
+    if tri.shape[0] == 0:
+        return Collapse(
+            node_of_vertex=np.arange(n, dtype=np.int64),
+            nodes=pos.copy(),
+            edges=np.zeros((0, 2), dtype=np.int64),
+            rounds=0,
+        )
+
+    # Faces are kept as three sorted index rows (lo, mid, hi), so that every row operation is a
+    # contiguous 1-d one. A face with a repeated vertex is an edge.
+    t = _sorted_faces(tri.T)
+    flat = (t[0] == t[1]) | (t[1] == t[2])
+    edge_keys = _face_edge_keys(t, n)
+    edge_keys = _unique_sorted(edge_keys[(edge_keys // n) != (edge_keys % n)])
+    t = _unique_faces(t[:, ~flat], n)
+    fkeys = _unique_sorted(_face_edge_keys(t, n))
+    # Edges in no triangle ("pure" edges) are final skeleton edges, up to renumbering.
+    pure = edge_keys[~np.isin(edge_keys, fkeys, assume_unique=True)]
+
+    # Work in units of the mean edge length, so that costs can be compared at single precision
+    # whatever the input's units.
+    ea, eb = edge_keys // n, edge_keys % n
+    lengths = np.linalg.norm(pos[ea] - pos[eb], axis=1)
+    scale = float(lengths.mean()) if lengths.mean() > 0 else 1.0
+    xyz = np.ascontiguousarray((pos - pos.mean(axis=0)).T / scale)  # (3, n)
+    quadric = _initial_quadrics(xyz, ea, eb)  # (10, n)
+
+    weights = (float(shape_weight), float(sampling_weight))
+    ids = np.arange(n, dtype=np.int64)  # working index -> input vertex index
+    parent = np.arange(n, dtype=np.int64)  # input vertex -> the vertex it was merged into
+    rounds = 0
+    m = n
+    while t.shape[1]:
+        rounds += 1
+        src, dst = _select(xyz, quadric, fkeys, pure, m, weights)
+        parent[ids[src]] = ids[dst]
+        _merge_quadrics(quadric, src, dst, xyz[:, dst] - xyz[:, src])
+        t, fkeys, pure, m = _apply(t, pure, src, dst, m)
+        keep = np.ones(ids.shape[0], dtype=bool)
+        keep[src] = False
+        ids, xyz, quadric = ids[keep], xyz[:, keep], quadric[:, keep]
+
+    # Resolve chains of merges by pointer jumping (depth ≤ rounds, so ≤ log2(rounds) steps).
+    while True:
+        nxt = parent[parent]
+        if np.array_equal(nxt, parent):
+            break
+        parent = nxt
+    node_index = np.full(n, -1, dtype=np.int64)
+    node_index[ids] = np.arange(m, dtype=np.int64)
+    return Collapse(
+        node_of_vertex=node_index[parent],
+        nodes=pos[ids],
+        edges=np.stack([pure // m, pure % m], axis=1),
+        rounds=rounds,
+    )
+
+
+def refine_embedding(
+    node_of_vertex: np.ndarray,
+    nodes: np.ndarray,
+    contracted: np.ndarray,
+    original: np.ndarray,
+) -> np.ndarray:
+    """Move skeleton nodes back towards the centre of their part of the surface (Au §4.2).
+
+    Each node moves by the mean displacement, original minus contracted, of the vertices
+    collapsed into it:
+    ``node_k + mean_{i : node_of_vertex[i] = k} (original_i − contracted_i)``.
+    Contraction pulls a tube's vertices towards its axis but may also shift them sideways;
+    adding the mean displacement undoes the shift. This is the unweighted form of Au's
+    refinement (their demo weights by boundary length) and omits the merging of junction
+    nodes, which belongs to the skeleton post-processing. A node with no vertices stays put.
+
+    Parameters
+    ----------
+    node_of_vertex : (n,) int
+        Node index of each vertex, in ``[0, K)``, as returned by :func:`collapse`.
+    nodes : (K, 3) float
+        Node positions in contracted space.
+    contracted : (n, 3) float
+        Contracted vertex positions.
+    original : (n, 3) float
+        Original (uncontracted) vertex positions, same units.
+
+    Returns
+    -------
+    (K, 3) float64
+        Refined node positions, in the units of the inputs.
+
+    Raises
+    ------
+    InputError
+        If the shapes disagree or an index is out of range.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> refine_embedding(np.array([0, 0]), np.zeros((1, 3)),
+    ...                  np.zeros((2, 3)), np.array([[1.0, 0, 0], [3.0, 0, 0]]))
+    array([[2., 0., 0.]])
+    """
+    nodes = np.asarray(nodes, dtype=np.float64)
+    contracted = np.asarray(contracted, dtype=np.float64)
+    original = np.asarray(original, dtype=np.float64)
+    owner = np.asarray(node_of_vertex)
+    if nodes.ndim != 2 or nodes.shape[1] != 3:
+        raise InputError(f"refine_embedding(nodes=...) must have shape (K, 3), got {nodes.shape}.")
+    n = owner.shape[0]
+    if owner.ndim != 1 or contracted.shape != (n, 3) or original.shape != (n, 3):
+        raise InputError(
+            "refine_embedding: node_of_vertex must have shape (n,) and contracted and original "
+            f"shape (n, 3); got {owner.shape}, {contracted.shape} and {original.shape}. Pass the "
+            "vertex arrays of the same mesh that was given to collapse()."
+        )
+    if not np.issubdtype(owner.dtype, np.integer):
+        raise InputError(
+            f"refine_embedding(node_of_vertex=...) must be integer, got dtype {owner.dtype}."
+        )
+    k = nodes.shape[0]
+    if n and (owner.min() < 0 or owner.max() >= k):
+        raise InputError(
+            f"refine_embedding(node_of_vertex=...) has indices outside [0, {k}); pass the "
+            "node_of_vertex and nodes of the same Collapse."
+        )
+    count = np.bincount(owner, minlength=k).astype(np.float64)
+    shift = original - contracted
+    mean = np.stack(
+        [np.bincount(owner, weights=shift[:, d], minlength=k) for d in range(3)], axis=1
+    )
+    mean /= np.maximum(count, 1.0)[:, None]
+    return nodes + mean
+
+
+# --- validation ------------------------------------------------------------------------------
+
+
+def _validate(contracted, faces, shape_weight, sampling_weight):
+    pos = np.asarray(contracted, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise InputError(f"collapse(contracted=...) must have shape (n, 3), got {pos.shape}.")
+    if not np.all(np.isfinite(pos)):
+        raise InputError(
+            "collapse(contracted=...) contains NaN or inf; check the contraction result "
+            "before collapsing it."
+        )
+    tri = np.asarray(faces)
+    if tri.size == 0:
+        tri = tri.reshape(0, 3)
+    if tri.ndim != 2 or tri.shape[1] != 3:
+        raise InputError(f"collapse(faces=...) must have shape (m, 3), got {tri.shape}.")
+    if not np.issubdtype(tri.dtype, np.integer):
+        raise InputError(f"collapse(faces=...) must be integer, got dtype {tri.dtype}.")
+    tri = tri.astype(np.int64)
+    if tri.size and (tri.min() < 0 or tri.max() >= pos.shape[0]):
+        raise InputError(
+            f"collapse(faces=...) indexes vertices outside [0, {pos.shape[0]}); faces must "
+            "refer to rows of contracted."
+        )
+    if pos.shape[0] >= 2**31:
+        raise InputError("collapse: meshes with 2**31 or more vertices are not supported.")
+    for name, w in (("shape_weight", shape_weight), ("sampling_weight", sampling_weight)):
+        if not np.isfinite(w) or w < 0:
+            raise InputError(f"collapse({name}={w}) must be a finite number ≥ 0.")
+    return pos, tri
+
+
+# --- sorted-key set operations ----------------------------------------------------------------
+
+
+def _unique_sorted(keys: np.ndarray) -> np.ndarray:
+    """Sorted unique values of an int64 array (np.sort is much faster than np.unique here)."""
+    keys = np.sort(keys)
+    if keys.size:
+        keys = keys[np.concatenate([[True], keys[1:] != keys[:-1]])]
+    return keys
+
+
+def _sorted_faces(t: np.ndarray) -> np.ndarray:
+    """(3, F) faces with the indices of each face sorted: rows lo, mid, hi."""
+    a, b, c = t[0], t[1], t[2]
+    lo = np.minimum(np.minimum(a, b), c)
+    hi = np.maximum(np.maximum(a, b), c)
+    return np.stack([lo, a + b + c - lo - hi, hi])
+
+
+def _face_edge_keys(t: np.ndarray, m: int) -> np.ndarray:
+    """Keys ``a·m + b`` (a < b) of the three edges of each sorted face, with repeats."""
+    return np.concatenate([t[0] * m + t[1], t[1] * m + t[2], t[0] * m + t[2]])
+
+
+def _unique_faces(t: np.ndarray, m: int) -> np.ndarray:
+    """Unique faces of a sorted (3, F) face array, in lexicographic order."""
+    if m < 2_000_000:  # m³ < 2⁶³: one packed key per face
+        key = _unique_sorted((t[0] * m + t[1]) * m + t[2])
+        return np.stack([key // (m * m), (key // m) % m, key % m])
+    t = t[:, np.lexsort(t[::-1])]
+    new = np.concatenate([[True], np.any(t[:, 1:] != t[:, :-1], axis=0)])
+    return t[:, new]
+
+
+# --- costs -----------------------------------------------------------------------------------
+
+
+def _initial_quadrics(xyz: np.ndarray, ea: np.ndarray, eb: np.ndarray) -> np.ndarray:
+    """Au's shape quadric of every vertex, ``Q_i = Σ_k K_ikᵀ K_ik``, centred on the vertex.
+
+    ``‖K_ik p‖² = ‖â × (x − v_i)‖²`` is the squared distance of x from the line through the
+    edge (i, k), so ``pᵀ Q_i p = s + 2 g·(x − v_i) + (x − v_i)ᵀ A (x − v_i)``. The quadric is
+    stored in this form, as (10, n) rows ``A00 A01 A02 A11 A12 A22 g0 g1 g2 s``, expanded about
+    the vertex's own position: for the initial quadrics ``A = Σ_k (I − ââᵀ)`` and g = s = 0.
+    Zero-length edges have no direction and contribute nothing.
+    """
+    n = xyz.shape[1]
+    d = np.take(xyz, eb, axis=1) - np.take(xyz, ea, axis=1)
+    length = np.sqrt(np.einsum("ij,ij->j", d, d))
+    ok = length > ZERO_EDGE_RELATIVE
+    u = d[:, ok] / length[ok]
+    ends = np.concatenate([ea[ok], eb[ok]])
+    q = np.zeros((10, n))
+    for r, (p, k) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+        term = (1.0 if p == k else 0.0) - u[p] * u[k]
+        q[r] = np.bincount(ends, weights=np.concatenate([term, term]), minlength=n)
+    return q
+
+
+def _shift_cost(q: np.ndarray, d: np.ndarray, sign: float = 1.0) -> np.ndarray:
+    """``pᵀQp`` at ``v + sign·d`` for (10, h) centred quadrics at v and (3, h) offsets d."""
+    quad = np.einsum("ij,ij->j", d, _sym_apply(q[:6], d))
+    return q[9] + quad + (2.0 * sign) * np.einsum("ij,ij->j", q[6:9], d)
+
+
+def _merge_quadrics(q: np.ndarray, src: np.ndarray, dst: np.ndarray, d: np.ndarray) -> None:
+    """``Q_j ← Q_i + Q_j`` in place, re-centring Q_i from v_i to v_j = v_i + d.
+
+    Targets must be distinct (they are within a round).
+    """
+    qi = q[:, src]
+    q[9, dst] += _shift_cost(qi, d)
+    q[6:9, dst] += qi[6:9] + _sym_apply(qi[:6], d)
+    q[:6, dst] += qi[:6]
+
+
+def _sym_apply(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``A x`` for symmetric 3×3 blocks given as (6, h) rows A00 A01 A02 A11 A12 A22."""
+    return np.stack(
+        [
+            a[0] * x[0] + a[1] * x[1] + a[2] * x[2],
+            a[1] * x[0] + a[3] * x[1] + a[4] * x[2],
+            a[2] * x[0] + a[4] * x[1] + a[5] * x[2],
+        ]
+    )
+
+
+def _pack(cost: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Order-preserving int64 keys for min-reductions: cost (single precision), then index.
+
+    The bit pattern of a non-negative float32 orders like the number, so the key compares by
+    cost first and by index on (single-precision) ties.
+    """
+    c = np.minimum(np.maximum(cost, 0.0), np.finfo(np.float32).max).astype(np.float32)
+    return (c.view(np.uint32).astype(np.int64) << 32) | index
+
+
+# --- one round -------------------------------------------------------------------------------
+
+
+def _closed_min(value: np.ndarray, ea: np.ndarray, eb: np.ndarray) -> np.ndarray:
+    """Minimum of ``value`` over each vertex and its neighbours (edges ``ea``–``eb``)."""
+    out = value.copy()
+    np.minimum.at(out, ea, value[eb])
+    np.minimum.at(out, eb, value[ea])
+    return out
+
+
+def _proposals(xyz, quadric, fa, fb, ea, eb, m, weights):
+    """Cheapest collapse of every vertex of a triangle: (m,) packed keys, ``_NONE`` elsewhere.
+
+    The key packs the cost above the target index, so that the minimum over a vertex's
+    half-edges names its cheapest target, ties going to the lower index.
+    """
+    w_shape, w_sampling = weights
+    # Σ_k ‖v_i − v_k‖ over all current neighbours (F_b).
+    d_all = np.take(xyz, eb, axis=1) - np.take(xyz, ea, axis=1)
+    length = np.sqrt(np.einsum("ij,ij->j", d_all, d_all))
+    ring = np.bincount(ea, weights=length, minlength=m)
+    ring += np.bincount(eb, weights=length, minlength=m)
+
+    # F_a(i → j) = p_jᵀ Q_i p_j + p_jᵀ Q_j p_j = s_i ± 2 g_i·d + dᵀ A_i d + s_j for the offset
+    # ±d = v_j − v_i (centred quadrics, see _initial_quadrics).
+    nf = fa.shape[0]
+    dx, dy, dz = d_all[0, :nf], d_all[1, :nf], d_all[2, :nf]
+    dd = (dx * dx, 2 * dx * dy, 2 * dx * dz, dy * dy, 2 * dy * dz, dz * dz)
+    sampling = w_sampling * length[:nf]
+    best = np.full(m, _NONE, dtype=np.int64)
+    for i, j, sign in ((fa, fb, 2.0), (fb, fa, -2.0)):
+        lin = quadric[6][i] * dx + quadric[7][i] * dy + quadric[8][i] * dz
+        shape = quadric[9][i] + quadric[9][j] + sign * lin
+        for r in range(6):
+            shape += quadric[r][i] * dd[r]
+        np.minimum.at(best, i, _pack(w_shape * shape + sampling * ring[i], j))
+    return best
+
+
+def _select(xyz, quadric, fkeys, pure, m, weights):
+    """One round's collapses: (sources, targets) in working indices.
+
+    Every vertex of a triangle proposes its cheapest collapse over the edges of its triangles.
+    Proposals i → j and i' → j' conflict when i' ∈ N[i] ∪ N[j] or i ∈ N[i'] ∪ N[j'] (closed
+    neighbourhoods over all current edges). The accepted set is built greedily in order of
+    increasing cost, in parallel passes: a proposal is accepted once every cheaper conflicting
+    proposal has been ruled out, and ruled out once a conflicting proposal is accepted. With
+    enough passes this is exactly the sequential greedy choice; the passes are capped at
+    ``MAX_PASSES`` and whatever is still undecided waits for the next round.
+    """
+    fa, fb = fkeys // m, fkeys % m
+    ea = np.concatenate([fa, pure // m])
+    eb = np.concatenate([fb, pure % m])
+    best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights)
+
+    undecided = best != _NONE
+    vertex = np.arange(m, dtype=np.int64)
+    target = np.where(undecided, best & _LOW32, vertex)
+    key = np.where(undecided, (best >> 32 << 32) | vertex, _NONE)
+    live = key.copy()  # the key of each undecided proposal, _NONE elsewhere
+    taken = []
+    und = np.flatnonzero(undecided)
+    sa, sb = ea, eb
+    for _ in range(MAX_PASSES):
+        if und.size == 0:
+            break
+        if 2 * und.size < m:
+            # Only edges at an undecided source or its target matter below.
+            involved = np.zeros(m, dtype=bool)
+            involved[und] = True
+            involved[target[und]] = True
+            sub = involved[sa] | involved[sb]
+            sa, sb = sa[sub], sb[sub]
+        # Accept the proposals cheaper than every undecided proposal they conflict with:
+        # sources in N[i] ∪ N[j], and proposals with an endpoint in N[i].
+        tu = target[und]
+        ends = live.copy()
+        np.minimum.at(ends, tu, key[und])  # the cheapest proposal at each endpoint
+        near_src = _closed_min(live, sa, sb)
+        near_end = _closed_min(ends, sa, sb)
+        low = np.minimum(np.minimum(near_src[und], near_src[tu]), near_end[und])
+        won = low == key[und]
+        new = und[won]
+        taken.append(new)
+        # Rule out what conflicts with them: undecided sources in N[i] ∪ N[j] of an accepted
+        # i → j, and undecided proposals whose target lies in N[i].
+        end = np.zeros(m, dtype=bool)
+        end[new] = True
+        end[target[new]] = True
+        source = np.zeros(m, dtype=bool)
+        source[new] = True
+        near = end[sa] | end[sb]
+        ka, kb = sa[near], sb[near]
+        no_src = end.copy()
+        no_src[ka[end[kb]]] = True
+        no_src[kb[end[ka]]] = True
+        no_tgt = source.copy()
+        no_tgt[ka[source[kb]]] = True
+        no_tgt[kb[source[ka]]] = True
+        rest = ~won & ~no_src[und] & ~no_tgt[tu]
+        live[und[~rest]] = _NONE
+        und = und[rest]
+    src = np.sort(np.concatenate(taken))
+    return src, target[src]
+
+
+def _apply(t, pure, src, dst, m):
+    """Apply the collapses ``src → dst`` at once and drop the sources from the working indices.
+
+    Returns the new faces (sorted (3, F'), unique), their sorted unique edge keys, the sorted
+    unique keys of the edges in no face, and the new vertex count. Keys are ``a·m' + b`` with
+    a < b in the new working indices.
+    """
+    keep = np.ones(m, dtype=bool)
+    keep[src] = False
+    relabel = np.arange(m, dtype=np.int64)
+    relabel[src] = dst
+    relabel = (np.cumsum(keep) - 1)[relabel]
+    m_new = m - src.shape[0]
+
+    # Faces without a source or target are only renumbered (order-preserving): they stay
+    # unique, and their edges keep a face. The others may flatten into edges or merge.
+    touched = ~keep
+    touched[dst] = True
+    near = touched[t[0]] | touched[t[1]] | touched[t[2]]
+    far = relabel[t[:, ~near]]
+    moved = _sorted_faces(relabel[t[:, near]])
+    flat = (moved[0] == moved[1]) | (moved[1] == moved[2])
+    # A flattened face leaves the edge (lo, hi). Only such edges, and the old pure edges, can be
+    # in no face now: any other edge is the image of an edge with a surviving face.
+    cand = moved[0, flat] * m_new + moved[2, flat]
+    t = np.concatenate([far, _unique_faces(moved[:, ~flat], m_new)], axis=1)
+    fkeys = _unique_sorted(_face_edge_keys(t, m_new))
+
+    a, b = relabel[pure // m], relabel[pure % m]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    cand = _unique_sorted(np.concatenate([cand, (lo * m_new + hi)[lo != hi]]))
+    if fkeys.size and cand.size:
+        at = np.minimum(np.searchsorted(fkeys, cand), fkeys.size - 1)
+        cand = cand[fkeys[at] != cand]
+    return t, fkeys, cand, m_new

@@ -1,0 +1,122 @@
+"""JIT linear solves: preconditioned CG for symmetric positive definite operators, matrix-free,
+with implicit differentiation.
+
+This is the only module that knows how the solves are done; the contraction asks for
+``spd_solve(matvec, b, x0, diag)`` and receives the solution with diagnostics.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+
+class SolveInfo(NamedTuple):
+    """Diagnostics of one solve: ``iterations`` () int32, ``residual`` () float (the largest
+    relative residual ‖b − Ax‖/‖b‖ over the right-hand sides)."""
+
+    iterations: jax.Array
+    residual: jax.Array
+
+
+def _safe_div(a, b):
+    ok = b != 0
+    return jnp.where(ok, a / jnp.where(ok, b, 1.0), 0.0)
+
+
+def _pcg(matvec, b, x0, precond, tol, maxiter):
+    """Flexible preconditioned CG on every column of ``b`` (n, d) at once (one operator).
+
+    The Polak–Ribière form of β keeps it convergent when ``precond`` is itself an inexact
+    iterative solve (a slightly non-linear map).
+    """
+    bnorm = jnp.sqrt(jnp.sum(b * b, axis=0))
+    bnorm = jnp.where(bnorm > 0, bnorm, 1.0)
+    r0 = b - matvec(x0)
+    z0 = precond(r0)
+    state0 = (x0, r0, z0, z0, jnp.sum(r0 * z0, axis=0), jnp.int32(0))
+
+    def relres(r):
+        return jnp.max(jnp.sqrt(jnp.sum(r * r, axis=0)) / bnorm)
+
+    def cond(s):
+        return (s[5] < maxiter) & (relres(s[1]) > tol)
+
+    def body(s):
+        x, r, z, p, rz, k = s
+        ap = matvec(p)
+        alpha = _safe_div(rz, jnp.sum(p * ap, axis=0))
+        x = x + alpha * p
+        r = r - alpha * ap
+        z_new = precond(r)
+        rz_new = jnp.sum(r * z_new, axis=0)
+        beta = jnp.maximum(_safe_div(jnp.sum(r * (z_new - z), axis=0), rz), 0.0)
+        p = z_new + beta * p
+        return x, r, z_new, p, rz_new, k + 1
+
+    x, r, _, _, _, k = jax.lax.while_loop(cond, body, state0)
+    return x, SolveInfo(k, relres(r))
+
+
+def fixed_pcg(matvec, b, inv_diag, iterations: int):
+    """``iterations`` steps of Jacobi-preconditioned CG from zero: an approximate inverse of an SPD
+    operator, used as a preconditioner. ``b`` (n, d); ``inv_diag`` (n,)."""
+
+    def body(_, s):
+        x, r, p, rz = s
+        ap = matvec(p)
+        alpha = _safe_div(rz, jnp.sum(p * ap, axis=0))
+        x = x + alpha * p
+        r = r - alpha * ap
+        z = inv_diag[:, None] * r
+        rz_new = jnp.sum(r * z, axis=0)
+        p = z + _safe_div(rz_new, rz) * p
+        return x, r, p, rz_new
+
+    z = inv_diag[:, None] * b
+    s0 = (jnp.zeros_like(b), b, z, jnp.sum(b * z, axis=0))
+    return jax.lax.fori_loop(0, iterations, body, s0)[0]
+
+
+def spd_solve(matvec, b, x0, precond, *, tol: float, maxiter: int):
+    """Solve ``A x = b`` for a symmetric positive definite ``A`` given as ``matvec``.
+
+    Parameters
+    ----------
+    matvec : callable
+        ``(n, d) -> (n, d)``; may close over differentiable arrays.
+    b : (n, d) float
+        Right-hand sides sharing the operator (x, y, z for the contraction).
+    x0 : (n, d) float
+        Warm start.
+    precond : callable
+        ``(n, d) -> (n, d)``, an approximation of ``A⁻¹`` (SPD).
+    tol, maxiter : float, int
+        Stop when every column's relative residual ‖b − Ax‖/‖b‖ is below ``tol`` or after
+        ``maxiter`` steps.
+
+    Returns
+    -------
+    x : (n, d) float
+    info : SolveInfo
+
+    Notes
+    -----
+    Gradients flow by implicit differentiation (``jax.lax.custom_linear_solve``): the backward
+    pass is one more CG solve with the same operator, not an unrolled loop.
+    """
+
+    def pc(r):
+        return jax.lax.stop_gradient(precond(r))
+
+    def solve(mv, rhs):
+        return _pcg(mv, rhs, x0, pc, tol, maxiter)
+
+    def transpose_solve(mv, rhs):
+        return _pcg(mv, rhs, jnp.zeros_like(rhs), pc, tol, maxiter)
+
+    return jax.lax.custom_linear_solve(
+        matvec, b, solve, transpose_solve=transpose_solve, symmetric=True, has_aux=True
+    )
