@@ -12,10 +12,10 @@ quality is measured"):
 - for figures with known axes: distance to the true axis over the local radius, and coverage.
 
 Geometric queries (generalised winding number, first ray hit) run against a bounding-volume
-hierarchy with a fixed branching factor, built once per mesh and traversed level by level with
-numpy. Each level is one batch of vectorised box tests over all (query, node) pairs still alive,
-so there is no Python loop per sample or per face; the batches are split so that at most
-``_MAX_PAIRS`` pairs are held at once.
+hierarchy with a fixed branching factor, built once per mesh with vectorised median splits and
+walked top-down in batches: each batch is one vectorised test of many (query, node) pairs of
+one level, so there is no Python loop per sample or per face, and no batch holds more than
+``_MAX_PAIRS`` pairs.
 """
 
 from __future__ import annotations
@@ -48,11 +48,11 @@ __all__ = [
 
 # --- tolerances and sizes --------------------------------------------------------------------
 # Faces per leaf and children per internal node of the hierarchy. Eight keeps the per-level
-# fan-out small while the tree stays shallow (200k faces: six levels).
+# fan-out small while the tree stays shallow (a 200k-face mesh has five levels).
 _LEAF_SIZE = 8
 _BRANCH = 8
-# Most (query, node) or (query, face) pairs materialised at once; bounds memory to a few hundred
-# MB whatever the number of queries.
+# Most (query, node) or (query, face) pairs materialised at once: a few tens of MB of
+# temporaries whatever the number of queries, small enough to stay in cache.
 _MAX_PAIRS = 1 << 17
 # Möller–Trumbore: a ray is parallel to a triangle when |det| is below this fraction of
 # |e1|·|e2| (the determinant is an area times the cosine of the ray's angle to the plane).
@@ -326,6 +326,11 @@ def genus(faces, n_vertices: int | None = None) -> int:
             "has boundary, non-manifold or inconsistently oriented edges. Repair it first (for "
             "example with trimesh's `fill_holes` and `fix_normals`)."
         )
+    return _euler_genus(f)
+
+
+def _euler_genus(f: np.ndarray) -> int:
+    """``(2C - χ) / 2`` of a mesh already known to be a closed oriented manifold."""
     used, local = np.unique(f, return_inverse=True)
     local = local.reshape(f.shape)
     n_used = len(used)
@@ -438,9 +443,10 @@ class _FaceTree:
     Faces are ordered by top-down median splits of their centroids. A node of level ``k`` covers
     ``_LEAF_SIZE * _BRANCH**k`` consecutive faces of that order, so level 0 holds the leaves and
     the children of node ``j`` of level ``k`` are nodes ``j * _BRANCH + (0 .. _BRANCH - 1)`` of
-    level ``k - 1``. Each node stores its box, its dipole moment (sum of area-weighted
-    normals), its area-weighted centroid and the largest distance from that centroid to a
-    corner of its faces. Arrays are stored per coordinate, shape (3, n), so that every query
+    level ``k - 1``. Each node stores its box, its area-weighted centroid, the largest distance
+    from that centroid to a corner of its faces, and the two terms of its far-field expansion
+    for the winding number: the sum of area-weighted normals and their first moment about the
+    centroid. Arrays are stored per coordinate, shape (3, n), so that every query
     step is a few contiguous gathers and element-wise operations.
     """
 
@@ -992,9 +998,8 @@ def reliability(vertices, faces, surface_points, targets) -> float:
     straight segment that does not leave the shape. Each segment is shortened by a tiny margin
     at both ends (so the face it starts on, and a target on the surface, do not count) and a ray
     is cast along it; a segment that crosses the surface fails. A segment without crossing
-    lies entirely inside or entirely outside: it counts as inside when it leaves the surface
-    point against the outward normal of the face there (found by a second ray, cast back from
-    the target). Segments shorter than the margin count as inside.
+    lies entirely inside or entirely outside: it counts as inside when the winding number at
+    its midpoint is above 1/2. Segments shorter than the margin count as inside.
 
     Parameters
     ----------
@@ -1042,19 +1047,11 @@ def reliability(vertices, faces, surface_points, targets) -> float:
         good[idx[crossed]] = False
         idx, unit = idx[~crossed], unit[~crossed]
     if len(idx):
-        # No crossing: the segment is inside iff it leaves the surface point inwards. Cast back
-        # from the target; the first face hit is the one at the surface point, and the segment
-        # runs inside iff it points against that face's outward normal.
-        _, face = tree.first_hit(t[idx] - nudge * unit, -unit, length[idx])
-        tri = v[f[np.maximum(face, 0)]]
-        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        good[idx] = np.einsum("ij,ij->i", normal, unit) < 0
-        # A back ray that slips past the surface point (rounding at an edge) is settled by the
-        # winding number at the segment's midpoint.
-        lost = face < 0
-        if np.any(lost):
-            mid = 0.5 * (s[idx[lost]] + t[idx[lost]])
-            good[idx[lost]] = tree.winding(mid, _WINDING_BETA) > 0.5
+        # Without a crossing the open segment lies on one side of the surface: its midpoint,
+        # far from the surface, tells which. (The normal of the face at the surface point is
+        # not a reliable judge: at a vertex a grazing segment can be inside for one incident
+        # face and outside for another.)
+        good[idx] = tree.winding(0.5 * (s[idx] + t[idx]), _WINDING_BETA) > 0.5
     return float(np.mean(good))
 
 
@@ -1150,7 +1147,7 @@ def axis_coverage(points, axes, radii, tol: float = 1.0) -> float:
 
     Examples
     --------
-    >>> axis_coverage([[0.25, 0, 0]], [[[0, 0, 0], [1, 0, 0]]], [[0.25, 0.25]])
+    >>> round(axis_coverage([[0.25, 0, 0]], [[[0, 0, 0], [1, 0, 0]]], [[0.25, 0.25]]), 6)
     0.5
     """
     p = _points("points", "axis_coverage", points)
@@ -1220,5 +1217,5 @@ def summarize(vertices, faces, nodes, edges, spacing: float | None = None) -> di
         "junctions": junction_count(len(x), simple),
         "inside": float(np.mean(is_in)),
         "median_centredness": float(np.median(values[valid])) if np.any(valid) else 1.0,
-        "genus": genus(f) if closed else None,
+        "genus": _euler_genus(f) if closed else None,
     }

@@ -2,26 +2,35 @@
 
 HOST code (numpy). A contracted mesh has almost no volume: its vertices lie close to a curve, but
 it is still a triangulated surface. :func:`collapse` removes every triangle by half-edge collapses
-ordered by Au's cost F = w_a·F_a + w_b·F_b, and keeps what is left, a graph, as the skeleton.
+ordered by Au's cost F = w_a·F_a + w_b·F_b and keeps what is left, a graph, as the skeleton.
 :func:`refine_embedding` moves the nodes back towards the centre of the original surface.
 
 Au et al. collapse one edge at a time from a priority queue. Here the collapses are applied in
-*rounds*: every round prices every candidate half-edge at once, picks a large set of collapses
-that are local minima of the cost and do not interact, and applies them together with array
-relabelling. The number of rounds grows slowly with the mesh size (a few dozen for a million
-vertices) and nothing loops over vertices in Python.
+*rounds*: each round prices every candidate half-edge at once, lets every vertex propose its
+cheapest collapse, accepts a large set of proposals that do not interact, and applies them all
+with array relabelling. Nothing loops over vertices or collapses in Python, and the number of
+rounds grows slowly with the mesh size (about 20 for a million vertices).
 
-Why the rounds give the same kind of result as the sequential algorithm: a half-edge collapse
-i → j only changes the edges and faces at i, and what it merges is decided by the common
-neighbours of i and j. Two collapses i → j and i' → j' are accepted in the same round only if
-neither source lies in the closed neighbourhood of the other's edge (i' ∉ N[i] ∪ N[j] and
-i ∉ N[i'] ∪ N[j']). Then applying them together equals applying them one after the other, in
-either order, and each merges exactly what it would merge alone, so a round never shortens a cycle
-that no single collapse of the round shortens (two collapses on opposite corners of one 4-cycle,
-for example, are never taken together). Which cycles die is decided by the cost, as in Au et al.:
-the cheapest collapse of every neighbourhood goes first, and collapses across a contracted tube
-(short edges, lines through the tube's axis) cost orders of magnitude less than collapses along
-it, so the tiny meridian loops of a tube disappear and the long loops around a handle stay.
+Which proposals may share a round. A half-edge collapse i → j merges the edges (i, k) and (j, k)
+for every common neighbour k of i and j: where (i, j, k) is a triangle this flattens it, and
+where it is not, it kills the 3-cycle (i, j, k). A round accepts collapses that
+
+1. share no vertex (each accepted collapse is cheaper than every other proposal at i and j), and
+2. are never the opposite sides of a chordless 4-cycle: i → j and i' → j' with i ~ i', j ~ j'
+   but i ≁ j', j ≁ i' (or the crossed version) are not taken together; the dearer one waits.
+
+Under these two conditions the round equals applying its collapses one after another, in any
+order, with each one merging (the image of) what it would merge alone and nothing more: the only
+way another collapse of the round could give i and j a new common neighbour is by merging a
+neighbour of i with a neighbour of j, which is exactly the 4-cycle excluded by 2. So a round kills
+no cycle that a single one of its collapses would not kill by itself; in particular two collapses
+never shorten one 4-cycle to nothing together. Which 3-cycles die is decided by the cost, as in
+Au et al.: the cheapest collapse around each vertex goes first, and collapses across a contracted
+tube (short edges, close to the lines of the tube's other edges) cost orders of magnitude less
+than collapses along it, so the tiny meridian loops of a tube die and the long loops around a
+handle stay. The shape cost of a collapse depends only on its own two vertices, so taking
+non-interacting collapses together does not change it; only the sampling term sees neighbours
+move.
 """
 
 from __future__ import annotations
@@ -39,11 +48,13 @@ __all__ = ["Collapse", "collapse", "refine_embedding"]
 #: add nothing to the shape quadrics: Au's K matrix needs a unit edge vector.
 ZERO_EDGE_RELATIVE = 1e-12
 #: Upper bound on the greedy passes that build one round's set of collapses. Each pass accepts the
-#: collapses that are cheapest among the still undecided ones around them; the set is usually
-#: maximal after 4-6 passes, and later passes add little.
-MAX_PASSES = 4
+#: proposals that are cheaper than every undecided proposal sharing a vertex with them; on the
+#: test meshes the set stops growing after 3-4 passes.
+MAX_PASSES = 8
 
 _NONE = np.iinfo(np.int64).max
+# Keys pack up to four indices below 2⁶³ (pairs of collapses times 16 in _select).
+_MAX_VERTICES = 2**29
 _LOW32 = np.int64(0xFFFFFFFF)
 
 
@@ -136,63 +147,10 @@ def collapse(
     True
     """
     pos, tri = _validate(contracted, faces, shape_weight, sampling_weight)
-    n = pos.shape[0]
-    if tri.shape[0] == 0:
-        return Collapse(
-            node_of_vertex=np.arange(n, dtype=np.int64),
-            nodes=pos.copy(),
-            edges=np.zeros((0, 2), dtype=np.int64),
-            rounds=0,
-        )
-
-    # Faces are kept as three sorted index rows (lo, mid, hi), so that every row operation is a
-    # contiguous 1-d one. A face with a repeated vertex is an edge.
-    t = _sorted_faces(tri.T)
-    flat = (t[0] == t[1]) | (t[1] == t[2])
-    edge_keys = _face_edge_keys(t, n)
-    edge_keys = _unique_sorted(edge_keys[(edge_keys // n) != (edge_keys % n)])
-    t = _unique_faces(t[:, ~flat], n)
-    fkeys = _unique_sorted(_face_edge_keys(t, n))
-    # Edges in no triangle ("pure" edges) are final skeleton edges, up to renumbering.
-    pure = edge_keys[~np.isin(edge_keys, fkeys, assume_unique=True)]
-
-    # Work in units of the mean edge length, so that costs can be compared at single precision
-    # whatever the input's units.
-    ea, eb = edge_keys // n, edge_keys % n
-    lengths = np.linalg.norm(pos[ea] - pos[eb], axis=1)
-    scale = float(lengths.mean()) if lengths.mean() > 0 else 1.0
-    xyz = np.ascontiguousarray((pos - pos.mean(axis=0)).T / scale)  # (3, n)
-    quadric = _initial_quadrics(xyz, ea, eb)  # (10, n)
-
-    weights = (float(shape_weight), float(sampling_weight))
-    ids = np.arange(n, dtype=np.int64)  # working index -> input vertex index
-    parent = np.arange(n, dtype=np.int64)  # input vertex -> the vertex it was merged into
-    rounds = 0
-    m = n
-    while t.shape[1]:
-        rounds += 1
-        src, dst = _select(xyz, quadric, fkeys, pure, m, weights)
-        parent[ids[src]] = ids[dst]
-        _merge_quadrics(quadric, src, dst, xyz[:, dst] - xyz[:, src])
-        t, fkeys, pure, m = _apply(t, pure, src, dst, m)
-        keep = np.ones(ids.shape[0], dtype=bool)
-        keep[src] = False
-        ids, xyz, quadric = ids[keep], xyz[:, keep], quadric[:, keep]
-
-    # Resolve chains of merges by pointer jumping (depth ≤ rounds, so ≤ log2(rounds) steps).
-    while True:
-        nxt = parent[parent]
-        if np.array_equal(nxt, parent):
-            break
-        parent = nxt
-    node_index = np.full(n, -1, dtype=np.int64)
-    node_index[ids] = np.arange(m, dtype=np.int64)
-    return Collapse(
-        node_of_vertex=node_index[parent],
-        nodes=pos[ids],
-        edges=np.stack([pure // m, pure % m], axis=1),
-        rounds=rounds,
-    )
+    surgery = _Surgery(pos, tri, (float(shape_weight), float(sampling_weight)))
+    while surgery.faces.shape[1]:
+        surgery.step()
+    return surgery.result()
 
 
 def refine_embedding(
@@ -271,6 +229,81 @@ def refine_embedding(
     return nodes + mean
 
 
+class _Surgery:
+    """The state of :func:`collapse` between rounds, in working indices ``0 … m-1``.
+
+    Attributes: ``faces`` (3, F) sorted unique triangles; ``face_keys`` the sorted unique keys
+    ``a·m + b`` (a < b) of their edges; ``pure`` the sorted keys of the edges in no triangle;
+    ``xyz`` (3, m) positions in units of the input's mean edge length; ``quadric`` (10, m);
+    ``ids`` (m,) the input index of each working vertex; ``parent`` (n,) the input vertex each
+    input vertex was merged into (itself if none).
+    """
+
+    def __init__(self, pos: np.ndarray, tri: np.ndarray, weights: tuple[float, float]):
+        n = pos.shape[0]
+        self.pos, self.weights, self.rounds, self.m = pos, weights, 0, n
+        self.ids = np.arange(n, dtype=np.int64)
+        self.parent = np.arange(n, dtype=np.int64)
+        # Faces are kept as three sorted index rows (lo, mid, hi) so that row operations are
+        # contiguous 1-d ones. A face with a repeated vertex is an edge.
+        t = _sorted_faces(tri.T)
+        flat = (t[0] == t[1]) | (t[1] == t[2])
+        pure = t[0, flat] * n + t[2, flat]
+        self.faces = _unique_faces(t[:, ~flat], n)
+        self.face_keys = _unique_sorted(_face_edge_keys(self.faces, n))
+        # Edges in no face ("pure" edges) are final skeleton edges, up to renumbering.
+        self.pure = _minus(_unique_sorted(pure[(pure // n) != (pure % n)]), self.face_keys)
+
+        # Work in units of the mean edge length, about the centroid, so that costs compare at
+        # single precision whatever the input's units and placement.
+        xyz = np.ascontiguousarray((pos - pos.mean(axis=0)).T) if n else np.zeros((3, 0))
+        ea, eb = self.edges().T
+        length = np.sqrt(sum((xyz[k][eb] - xyz[k][ea]) ** 2 for k in range(3)))
+        if length.size and length.mean() > 0:
+            xyz /= length.mean()
+        self.xyz = xyz
+        self.quadric = _initial_quadrics(xyz, ea, eb)
+
+    def edges(self) -> np.ndarray:
+        """(E, 2) current edges in working indices, face edges first, each sorted by key."""
+        keys = np.concatenate([self.face_keys, self.pure])
+        return np.stack([keys // max(self.m, 1), keys % max(self.m, 1)], axis=1)
+
+    def step(self) -> tuple[np.ndarray, np.ndarray]:
+        """Run one round; return its collapses (sources, targets) in the old working indices."""
+        self.rounds += 1
+        src, dst = _select(self.xyz, self.quadric, self.face_keys, self.pure, self.m, self.weights)
+        self.parent[self.ids[src]] = self.ids[dst]
+        _merge_quadrics(self.quadric, src, dst, self.xyz[:, dst] - self.xyz[:, src])
+        self.faces, self.face_keys, self.pure, self.m = _apply(
+            self.faces, self.pure, src, dst, self.m
+        )
+        keep = np.ones(self.ids.shape[0], dtype=bool)
+        keep[src] = False
+        self.ids = self.ids[keep]
+        self.xyz = np.compress(keep, self.xyz, axis=1)
+        self.quadric = np.compress(keep, self.quadric, axis=1)
+        return src, dst
+
+    def result(self) -> Collapse:
+        """The skeleton as it stands (a pure graph once no face is left)."""
+        # Resolve chains of merges by pointer jumping (depth ≤ rounds: ≤ log2(rounds) steps).
+        parent = self.parent
+        while True:
+            nxt = parent[parent]
+            if np.array_equal(nxt, parent):
+                break
+            parent = nxt
+        node_index = np.full(parent.shape[0], -1, dtype=np.int64)
+        node_index[self.ids] = np.arange(self.m, dtype=np.int64)
+        return Collapse(
+            node_of_vertex=node_index[parent],
+            nodes=self.pos[self.ids],
+            edges=self.edges()[self.face_keys.shape[0] :],
+            rounds=self.rounds,
+        )
+
+
 # --- validation ------------------------------------------------------------------------------
 
 
@@ -296,8 +329,11 @@ def _validate(contracted, faces, shape_weight, sampling_weight):
             f"collapse(faces=...) indexes vertices outside [0, {pos.shape[0]}); faces must "
             "refer to rows of contracted."
         )
-    if pos.shape[0] >= 2**31:
-        raise InputError("collapse: meshes with 2**31 or more vertices are not supported.")
+    if pos.shape[0] >= _MAX_VERTICES:
+        raise InputError(
+            f"collapse: meshes with {_MAX_VERTICES} or more vertices are not supported "
+            "(packed integer keys would overflow); split the mesh into components."
+        )
     for name, w in (("shape_weight", shape_weight), ("sampling_weight", sampling_weight)):
         if not np.isfinite(w) or w < 0:
             raise InputError(f"collapse({name}={w}) must be a finite number ≥ 0.")
@@ -313,6 +349,14 @@ def _unique_sorted(keys: np.ndarray) -> np.ndarray:
     if keys.size:
         keys = keys[np.concatenate([[True], keys[1:] != keys[:-1]])]
     return keys
+
+
+def _minus(keys: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """The sorted keys that are not in the sorted array ``other``."""
+    if keys.size == 0 or other.size == 0:
+        return keys
+    at = np.minimum(np.searchsorted(other, keys), other.size - 1)
+    return keys[other[at] != keys]
 
 
 def _sorted_faces(t: np.ndarray) -> np.ndarray:
@@ -351,15 +395,17 @@ def _initial_quadrics(xyz: np.ndarray, ea: np.ndarray, eb: np.ndarray) -> np.nda
     Zero-length edges have no direction and contribute nothing.
     """
     n = xyz.shape[1]
-    d = np.take(xyz, eb, axis=1) - np.take(xyz, ea, axis=1)
-    length = np.sqrt(np.einsum("ij,ij->j", d, d))
+    d = [xyz[k][eb] - xyz[k][ea] for k in range(3)]
+    length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     ok = length > ZERO_EDGE_RELATIVE
-    u = d[:, ok] / length[ok]
-    ends = np.concatenate([ea[ok], eb[ok]])
+    inv = np.divide(1.0, length, out=np.zeros_like(length), where=ok)
+    u = [dk * inv for dk in d]
     q = np.zeros((10, n))
     for r, (p, k) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
-        term = (1.0 if p == k else 0.0) - u[p] * u[k]
-        q[r] = np.bincount(ends, weights=np.concatenate([term, term]), minlength=n)
+        term = ok - u[p] * u[k] if p == k else -u[p] * u[k]
+        q[r] = np.bincount(ea, weights=term, minlength=n) + np.bincount(
+            eb, weights=term, minlength=n
+        )
     return q
 
 
@@ -404,14 +450,6 @@ def _pack(cost: np.ndarray, index: np.ndarray) -> np.ndarray:
 # --- one round -------------------------------------------------------------------------------
 
 
-def _closed_min(value: np.ndarray, ea: np.ndarray, eb: np.ndarray) -> np.ndarray:
-    """Minimum of ``value`` over each vertex and its neighbours (edges ``ea``–``eb``)."""
-    out = value.copy()
-    np.minimum.at(out, ea, value[eb])
-    np.minimum.at(out, eb, value[ea])
-    return out
-
-
 def _proposals(xyz, quadric, fa, fb, ea, eb, m, weights):
     """Cheapest collapse of every vertex of a triangle: (m,) packed keys, ``_NONE`` elsewhere.
 
@@ -445,67 +483,66 @@ def _select(xyz, quadric, fkeys, pure, m, weights):
     """One round's collapses: (sources, targets) in working indices.
 
     Every vertex of a triangle proposes its cheapest collapse over the edges of its triangles.
-    Proposals i → j and i' → j' conflict when i' ∈ N[i] ∪ N[j] or i ∈ N[i'] ∪ N[j'] (closed
-    neighbourhoods over all current edges). The accepted set is built greedily in order of
-    increasing cost, in parallel passes: a proposal is accepted once every cheaper conflicting
-    proposal has been ruled out, and ruled out once a conflicting proposal is accepted. With
-    enough passes this is exactly the sequential greedy choice; the passes are capped at
-    ``MAX_PASSES`` and whatever is still undecided waits for the next round.
+    Proposals that share a vertex conflict; the accepted set is built greedily in order of
+    increasing cost, in parallel passes: a proposal is accepted once it is the cheapest of the
+    undecided proposals at both of its vertices, and ruled out once one of its vertices is
+    taken (with enough passes this is the sequential greedy matching; the passes are capped at
+    ``MAX_PASSES`` and whatever is undecided waits for the next round). Then, of every two
+    accepted collapses that are the opposite sides of a chordless 4-cycle, the dearer one is
+    dropped (see the module docstring for why).
     """
     fa, fb = fkeys // m, fkeys % m
     ea = np.concatenate([fa, pure // m])
     eb = np.concatenate([fb, pure % m])
     best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights)
 
-    undecided = best != _NONE
-    vertex = np.arange(m, dtype=np.int64)
-    target = np.where(undecided, best & _LOW32, vertex)
-    key = np.where(undecided, (best >> 32 << 32) | vertex, _NONE)
-    live = key.copy()  # the key of each undecided proposal, _NONE elsewhere
+    und = np.flatnonzero(best != _NONE)
+    target = best[und] & _LOW32
+    key = (best[und] >> 32 << 32) | und  # cost, then source index
+    used = np.zeros(m, dtype=bool)
     taken = []
-    und = np.flatnonzero(undecided)
-    sa, sb = ea, eb
     for _ in range(MAX_PASSES):
         if und.size == 0:
             break
-        if 2 * und.size < m:
-            # Only edges at an undecided source or its target matter below.
-            involved = np.zeros(m, dtype=bool)
-            involved[und] = True
-            involved[target[und]] = True
-            sub = involved[sa] | involved[sb]
-            sa, sb = sa[sub], sb[sub]
-        # Accept the proposals cheaper than every undecided proposal they conflict with:
-        # sources in N[i] ∪ N[j], and proposals with an endpoint in N[i].
-        tu = target[und]
-        ends = live.copy()
-        np.minimum.at(ends, tu, key[und])  # the cheapest proposal at each endpoint
-        near_src = _closed_min(live, sa, sb)
-        near_end = _closed_min(ends, sa, sb)
-        low = np.minimum(np.minimum(near_src[und], near_src[tu]), near_end[und])
-        won = low == key[und]
-        new = und[won]
-        taken.append(new)
-        # Rule out what conflicts with them: undecided sources in N[i] ∪ N[j] of an accepted
-        # i → j, and undecided proposals whose target lies in N[i].
-        end = np.zeros(m, dtype=bool)
-        end[new] = True
-        end[target[new]] = True
-        source = np.zeros(m, dtype=bool)
-        source[new] = True
-        near = end[sa] | end[sb]
-        ka, kb = sa[near], sb[near]
-        no_src = end.copy()
-        no_src[ka[end[kb]]] = True
-        no_src[kb[end[ka]]] = True
-        no_tgt = source.copy()
-        no_tgt[ka[source[kb]]] = True
-        no_tgt[kb[source[ka]]] = True
-        rest = ~won & ~no_src[und] & ~no_tgt[tu]
-        live[und[~rest]] = _NONE
-        und = und[rest]
-    src = np.sort(np.concatenate(taken))
-    return src, target[src]
+        low = np.full(m, _NONE, dtype=np.int64)  # the cheapest proposal at each vertex
+        low[und] = key
+        np.minimum.at(low, target, key)
+        won = (low[und] == key) & (low[target] == key)
+        taken.append((und[won], target[won], key[won]))
+        used[und[won]] = True
+        used[target[won]] = True
+        rest = ~used[und] & ~used[target]
+        und, target, key = und[rest], target[rest], key[rest]
+    src, dst, key = (np.concatenate(x) for x in zip(*taken, strict=True))
+
+    # Pairs of accepted collapses joined by edges. For the pair (c, c') with c < c', bit
+    # 2·role_c + role_c' is set for each edge between them (role 0: source, 1: target).
+    # Exactly {source–source, target–target} (9) or {source–target, target–source} (6) is a
+    # chordless 4-cycle with the two collapse edges on opposite sides.
+    count = src.shape[0]
+    owner = np.full(m, -1, dtype=np.int64)
+    owner[src] = np.arange(count)
+    owner[dst] = np.arange(count)
+    role = np.zeros(m, dtype=np.int64)
+    role[dst] = 1
+    ca, cb = owner[ea], owner[eb]
+    between = (ca >= 0) & (cb >= 0) & (ca != cb)
+    ca, cb = ca[between], cb[between]
+    ra, rb = role[ea[between]], role[eb[between]]
+    swap = ca > cb
+    ca, cb = np.where(swap, cb, ca), np.where(swap, ca, cb)
+    ra, rb = np.where(swap, rb, ra), np.where(swap, ra, rb)
+    pairs = np.sort(((ca * count + cb) << 4) | (1 << (2 * ra + rb)))
+    if pairs.size:
+        pair = pairs >> 4
+        start = np.flatnonzero(np.concatenate([[True], pair[1:] != pair[:-1]]))
+        bits = np.bitwise_or.reduceat(pairs & 15, start)
+        bad = pair[start[(bits == 9) | (bits == 6)]]
+        c1, c2 = bad // count, bad % count
+        keep = np.ones(count, dtype=bool)
+        keep[np.where(key[c1] > key[c2], c1, c2)] = False
+        src, dst = src[keep], dst[keep]
+    return src, dst
 
 
 def _apply(t, pure, src, dst, m):
@@ -539,7 +576,5 @@ def _apply(t, pure, src, dst, m):
     a, b = relabel[pure // m], relabel[pure % m]
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     cand = _unique_sorted(np.concatenate([cand, (lo * m_new + hi)[lo != hi]]))
-    if fkeys.size and cand.size:
-        at = np.minimum(np.searchsorted(fkeys, cand), fkeys.size - 1)
-        cand = cand[fkeys[at] != cand]
+    cand = _minus(cand, fkeys)
     return t, fkeys, cand, m_new

@@ -118,9 +118,11 @@ def test_winding_number_inside_outside_sphere(sphere):
     expected = np.linalg.norm(points, axis=1) < 1.0
     np.testing.assert_allclose(w, expected.astype(float), atol=0.05)
     assert np.array_equal(quality.inside(sphere.vertices, sphere.faces, points), expected)
-    # Reversing every face reverses the sign.
-    flipped = quality.winding_number(sphere.vertices, sphere.faces[:, ::-1], points)
-    np.testing.assert_allclose(flipped, -w, atol=1e-12)
+    # Reversing every face reverses the sign (exactly for the exact sum; the fast sum builds a
+    # slightly different tree from the rounded centroids).
+    exact = quality.winding_number(sphere.vertices, sphere.faces, points, beta=np.inf)
+    flipped = quality.winding_number(sphere.vertices, sphere.faces[:, ::-1], points, beta=np.inf)
+    np.testing.assert_allclose(flipped, -exact, atol=1e-12)
 
 
 def test_winding_number_fast_matches_exact(torus):
