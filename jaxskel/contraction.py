@@ -52,6 +52,9 @@ class ContractionParams:
         Stop when ``|volume| / |volume⁰|`` falls below this (closed meshes; seed criterion).
     area_ratio : float
         Stop when the total area ratio falls below this.
+    sheet_area_ratio : float
+        The volume criterion counts only once the area ratio is below this too: a shape can lose
+        its volume by flattening into a sheet (a torus into an annulus) before it becomes a curve.
     cg_tol, cg_max_iterations : float, int
         Relative residual and iteration cap of each CG solve.
     cg_inner_iterations : int
@@ -64,6 +67,7 @@ class ContractionParams:
     max_iterations: int = _static(8)
     volume_ratio: float = _static(1e-5)
     area_ratio: float = _static(2e-3)
+    sheet_area_ratio: float = _static(2e-2)
     cg_tol: float = _static(1e-6)
     cg_max_iterations: int = _static(200)
     cg_inner_iterations: int = _static(24)
@@ -187,7 +191,8 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
         unstable = ~finite | grew
         x_next = jnp.where(done | unstable, x, x_new)
         new_reason = jnp.select(
-            [unstable, vratio < p.volume_ratio, ratio < p.area_ratio, ratio > prev_ratio],
+            [unstable, (vratio < p.volume_ratio) & (ratio < p.sheet_area_ratio), ratio < p.area_ratio,
+             ratio > prev_ratio],
             [4, 1, 2, 5], 0)
         stop_now = ~done & (new_reason > 0)
         reason = jnp.where(stop_now, new_reason, reason)

@@ -221,3 +221,98 @@ def segment_skeleton(skel: Skeleton, points: np.ndarray, inside=None,
 
 
 __all__ = ["merge_close", "prune_twigs", "segment_skeleton", "trace_segments"]
+
+
+def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
+             window: int = 2) -> Skeleton:
+    """Centre interior segment nodes in their cross-sections.
+
+    For an interior node ``j`` of a segment, the tangent is the chord between its neighbours and
+    the cross-section is the slab of input vertices, mapped to the nodes ``j − window … j +
+    window``, that lie within half a node spacing of the plane through the node perpendicular to
+    the tangent. The node moves, within that plane, to the slab's centroid. Ends and junctions stay.
+
+    Notes
+    -----
+    Departs from Au et al. §4.2, whose refinement moves a node by the mean displacement of the
+    vertices collapsed into it. On a tube those vertices are often a lopsided part of a ring, and
+    the skeleton zigzags around the axis; a perpendicular slab is a whole ring, and its centroid
+    lies on the axis.
+    """
+    nodes = skel.nodes.copy()
+    k = len(nodes)
+    order = np.argsort(skel.vertex_node, kind="stable")
+    start = np.searchsorted(skel.vertex_node[order], np.arange(k + 1))
+    for _ in range(iterations):
+        new = nodes.copy()
+        for seg in skel.segments:
+            m = len(seg)
+            if m < 3:
+                continue
+            for j in range(1, m - 1):
+                a, c, b = nodes[seg[j - 1]], nodes[seg[j]], nodes[seg[j + 1]]
+                t = b - a
+                tn = float(np.linalg.norm(t))
+                if tn <= 0:
+                    continue
+                t = t / tn
+                lo, hi = max(0, j - window), min(m, j + window + 1)
+                pool = np.concatenate([order[start[v]:start[v + 1]] for v in seg[lo:hi]])
+                if len(pool) < 6:
+                    continue
+                half = 0.25 * (np.linalg.norm(c - a) + np.linalg.norm(b - c))
+                off = points[pool] - c
+                along = off @ t
+                sel = np.abs(along) <= half
+                if sel.sum() < 6:
+                    continue
+                shift = off[sel].mean(axis=0)
+                new[seg[j]] = c + shift - (shift @ t) * t
+        nodes = new
+    return Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root,
+                               params=skel.params, timings=skel.timings,
+                               diagnostics=skel.diagnostics)
+
+
+def densify(skel: Skeleton, points: np.ndarray, relative: float = 1.0) -> Skeleton:
+    """Split every edge longer than ``relative`` × the smaller radius of its ends, then give each
+    input vertex the node nearest (by arc length) to its projection on its segment.
+
+    Connectivity surgery leaves few nodes where the contraction was coarse; a long chord cuts
+    corners of a bent limb. Short edges let :func:`recentre` follow the shape.
+    """
+    nodes = [skel.nodes]
+    edges = []
+    radii = [skel.radii]
+    k = len(skel.nodes)
+    for a, b in skel.edges.tolist():
+        r = max(min(skel.radii[a], skel.radii[b]), 1e-12)
+        length = float(np.linalg.norm(skel.nodes[b] - skel.nodes[a]))
+        parts = int(min(np.ceil(length / (relative * r)), 64))
+        if parts <= 1:
+            edges.append((a, b))
+            continue
+        u = np.arange(1, parts)[:, None] / parts
+        nodes.append(skel.nodes[a] + u * (skel.nodes[b] - skel.nodes[a]))
+        radii.append(skel.radii[a] + u[:, 0] * (skel.radii[b] - skel.radii[a]))
+        ids = [a] + list(range(k, k + parts - 1)) + [b]
+        k += parts - 1
+        edges += list(zip(ids[:-1], ids[1:], strict=True))
+    if k == len(skel.nodes):
+        return skel
+    all_nodes = np.concatenate(nodes)
+    e = np.array(edges, dtype=np.int64)
+    # Same segments as before, now finer: a vertex's new node is the nearest along its segment.
+    tmp = Skeleton.from_graph(all_nodes, e, skel.vertex_node, points, root=skel.root)
+    vertex_node = skel.vertex_node.copy()
+    order = np.argsort(tmp.vertex_segment, kind="stable")
+    starts = np.searchsorted(tmp.vertex_segment[order], np.arange(len(tmp.segments) + 1))
+    for s, seg in enumerate(tmp.segments):
+        vs = order[starts[s]:starts[s + 1]]
+        if len(vs) == 0 or len(seg) < 2:
+            continue
+        pts = all_nodes[seg]
+        arc = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        pos = tmp.vertex_t[vs] * arc[-1]
+        vertex_node[vs] = seg[np.abs(pos[:, None] - arc[None, :]).argmin(axis=1)]
+    return Skeleton.from_graph(all_nodes, e, vertex_node, points, root=skel.root)

@@ -12,7 +12,7 @@ import jax
 import numpy as np
 
 from .contraction import REASONS, ContractionParams, contract
-from .curve import merge_close, prune_twigs, segment_skeleton
+from .curve import densify, merge_close, prune_twigs, recentre, segment_skeleton
 from .meshgraph import MeshGraph, load
 from .simplify import collapse, refine_embedding
 from .skeleton import Skeleton
@@ -57,8 +57,20 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple
     nodes_in, edges, vertex_node, radii = merge_close(base.nodes, base.edges, base.vertex_node,
                                                       base.radii)
     nodes_in, edges, vertex_node, radii = prune_twigs(nodes_in, edges, vertex_node, radii)
+    skel = Skeleton.from_graph(nodes_in, edges, vertex_node, points)
+    skel = densify(skel, points)
+    centred = recentre(skel, points)
+    if graph.report.get("closed"):
+        # Keep a centred node only where it stays inside the model.
+        from .quality import inside
+
+        ok = inside(graph.vertices, graph.faces, centred.nodes)
+        moved = ok | ~inside(graph.vertices, graph.faces, skel.nodes)
+        nodes = np.where(moved[:, None], centred.nodes, skel.nodes)
+        centred = Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root)
+        info["recentred_nodes"] = int(moved.sum())
     info["nodes"] = len(nodes_in)
-    return Skeleton.from_graph(nodes_in, edges, vertex_node, points), info
+    return centred, info
 
 
 def skeletonize(source, params: ContractionParams | None = None, *, segments: bool = False,

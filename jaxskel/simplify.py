@@ -15,7 +15,8 @@ Which proposals may share a round. A half-edge collapse i → j merges the edges
 for every common neighbour k of i and j: where (i, j, k) is a triangle this flattens it, and
 where it is not, it kills the 3-cycle (i, j, k). A round accepts collapses that
 
-1. share no vertex (each accepted collapse is cheaper than every other proposal at i and j), and
+1. share no vertex: a proposal is taken when it is the cheapest of the remaining proposals at
+   both of its vertices (a greedy matching in order of cost), and
 2. are never the opposite sides of a chordless 4-cycle: i → j and i' → j' with i ~ i', j ~ j'
    but i ≁ j', j ≁ i' (or the crossed version) are not taken together; the dearer one waits.
 
@@ -26,11 +27,11 @@ neighbour of i with a neighbour of j, which is exactly the 4-cycle excluded by 2
 no cycle that a single one of its collapses would not kill by itself; in particular two collapses
 never shorten one 4-cycle to nothing together. Which 3-cycles die is decided by the cost, as in
 Au et al.: the cheapest collapse around each vertex goes first, and collapses across a contracted
-tube (short edges, close to the lines of the tube's other edges) cost orders of magnitude less
-than collapses along it, so the tiny meridian loops of a tube die and the long loops around a
-handle stay. The shape cost of a collapse depends only on its own two vertices, so taking
-non-interacting collapses together does not change it; only the sampling term sees neighbours
-move.
+tube (short edges whose far end lies close to the lines of the source's other edges) cost orders
+of magnitude less than collapses along it, so the tiny meridian loops of a tube die and the long
+loops around a handle stay. The shape cost of a collapse depends only on its own two vertices,
+so taking non-interacting collapses together does not change it; only the sampling term sees
+neighbours move.
 """
 
 from __future__ import annotations
@@ -107,10 +108,11 @@ def collapse(
     duplicate edges and faces. Collapsing stops when no triangle is left; the remaining edges are
     the skeleton.
 
-    Departures from Au et al.: collapses are applied in rounds of non-interacting local minima
-    instead of one at a time from a global queue (see the module docstring), and costs are
-    compared at single precision (about 7 significant digits) with exact ties broken by vertex
-    index, so the result does not depend on the input's vertex order except through such ties.
+    Departures from Au et al.: collapses are applied in rounds of non-interacting collapses,
+    each the cheapest proposal at both of its vertices, instead of one at a time from a global
+    queue (see the module docstring); and costs are compared at single precision (about 7
+    significant digits) with ties broken by vertex index, so the result does not depend on the
+    input's vertex order except through ties.
 
     Parameters
     ----------
@@ -137,14 +139,14 @@ def collapse(
 
     Examples
     --------
-    A tetrahedron squeezed towards a segment collapses to a short path:
+    A tetrahedron squeezed onto a segment collapses to that segment:
 
     >>> import numpy as np
     >>> v = np.array([[0.0, 0, 0], [1, 0.01, 0], [2, 0, 0.01], [3, 0, 0]])
     >>> f = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
     >>> c = collapse(v, f)
-    >>> c.nodes.shape[0] == c.edges.shape[0] + 1  # a tree
-    True
+    >>> c.edges, c.nodes[:, 0], c.node_of_vertex
+    (array([[0, 1]]), array([0., 3.]), array([0, 1, 1, 1]))
     """
     pos, tri = _validate(contracted, faces, shape_weight, sampling_weight)
     surgery = _Surgery(pos, tri, (float(shape_weight), float(sampling_weight)))
@@ -255,14 +257,12 @@ class _Surgery:
         self.pure = _minus(_unique_sorted(pure[(pure // n) != (pure % n)]), self.face_keys)
 
         # Work in units of the mean edge length, about the centroid, so that costs compare at
-        # single precision whatever the input's units and placement.
+        # single precision whatever the input's units and placement. (The initial quadrics
+        # only hold edge directions, which do not depend on the unit.)
         xyz = np.ascontiguousarray((pos - pos.mean(axis=0)).T) if n else np.zeros((3, 0))
         ea, eb = self.edges().T
-        length = np.sqrt(sum((xyz[k][eb] - xyz[k][ea]) ** 2 for k in range(3)))
-        if length.size and length.mean() > 0:
-            xyz /= length.mean()
-        self.xyz = xyz
-        self.quadric = _initial_quadrics(xyz, ea, eb)
+        self.quadric, scale = _initial_quadrics(xyz, ea, eb)
+        self.xyz = xyz / scale
 
     def edges(self) -> np.ndarray:
         """(E, 2) current edges in working indices, face edges first, each sorted by key."""
@@ -373,9 +373,13 @@ def _face_edge_keys(t: np.ndarray, m: int) -> np.ndarray:
 
 
 def _unique_faces(t: np.ndarray, m: int) -> np.ndarray:
-    """Unique faces of a sorted (3, F) face array, in lexicographic order."""
+    """Unique faces of a sorted (3, F) face array (in their order if there are no repeats)."""
     if m < 2_000_000:  # m³ < 2⁶³: one packed key per face
-        key = _unique_sorted((t[0] * m + t[1]) * m + t[2])
+        key = np.sort((t[0] * m + t[1]) * m + t[2])
+        repeat = key[1:] == key[:-1]
+        if not repeat.any():
+            return t
+        key = key[np.concatenate([[True], ~repeat])]
         return np.stack([key // (m * m), (key // m) % m, key % m])
     t = t[:, np.lexsort(t[::-1])]
     new = np.concatenate([[True], np.any(t[:, 1:] != t[:, :-1], axis=0)])
@@ -385,7 +389,7 @@ def _unique_faces(t: np.ndarray, m: int) -> np.ndarray:
 # --- costs -----------------------------------------------------------------------------------
 
 
-def _initial_quadrics(xyz: np.ndarray, ea: np.ndarray, eb: np.ndarray) -> np.ndarray:
+def _initial_quadrics(xyz: np.ndarray, ea: np.ndarray, eb: np.ndarray):
     """Au's shape quadric of every vertex, ``Q_i = Σ_k K_ikᵀ K_ik``, centred on the vertex.
 
     ``‖K_ik p‖² = ‖â × (x − v_i)‖²`` is the squared distance of x from the line through the
@@ -393,11 +397,15 @@ def _initial_quadrics(xyz: np.ndarray, ea: np.ndarray, eb: np.ndarray) -> np.nda
     stored in this form, as (10, n) rows ``A00 A01 A02 A11 A12 A22 g0 g1 g2 s``, expanded about
     the vertex's own position: for the initial quadrics ``A = Σ_k (I − ââᵀ)`` and g = s = 0.
     Zero-length edges have no direction and contribute nothing.
+
+    Returns the (10, n) quadrics and the mean edge length (1 if there is none or it is 0).
     """
     n = xyz.shape[1]
     d = [xyz[k][eb] - xyz[k][ea] for k in range(3)]
     length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-    ok = length > ZERO_EDGE_RELATIVE
+    scale = float(length.mean()) if length.size else 0.0
+    scale = scale if scale > 0 else 1.0
+    ok = length > ZERO_EDGE_RELATIVE * scale
     inv = np.divide(1.0, length, out=np.zeros_like(length), where=ok)
     u = [dk * inv for dk in d]
     q = np.zeros((10, n))
@@ -406,7 +414,7 @@ def _initial_quadrics(xyz: np.ndarray, ea: np.ndarray, eb: np.ndarray) -> np.nda
         q[r] = np.bincount(ea, weights=term, minlength=n) + np.bincount(
             eb, weights=term, minlength=n
         )
-    return q
+    return q, scale
 
 
 def _shift_cost(q: np.ndarray, d: np.ndarray, sign: float = 1.0) -> np.ndarray:
@@ -420,7 +428,7 @@ def _merge_quadrics(q: np.ndarray, src: np.ndarray, dst: np.ndarray, d: np.ndarr
 
     Targets must be distinct (they are within a round).
     """
-    qi = q[:, src]
+    qi = np.take(q, src, axis=1)
     q[9, dst] += _shift_cost(qi, d)
     q[6:9, dst] += qi[6:9] + _sym_apply(qi[:6], d)
     q[:6, dst] += qi[:6]

@@ -167,65 +167,62 @@ def orient_segments(segments: list[np.ndarray], root: int, k: int):
 
 
 def segment_coordinates(nodes: np.ndarray, segments: list[np.ndarray], vertex_node: np.ndarray,
-                        points: np.ndarray):
+                        points: np.ndarray, spacing: float | None = None):
     """Each point's segment and normalised arc-length position ``t ∈ [0, 1]`` along it.
 
-    A point belongs to a segment of its node (the nearest one, for a node shared by several
-    segments); ``t`` comes from projecting the point on the two polyline edges at its node.
+    A point is projected on the whole polyline of every segment through its node and keeps the
+    nearest (for a node shared by several segments, the nearest of them). On a tube, the points
+    with equal ``t`` form a cross-section, whatever the node assignment was.
+
+    Parameters
+    ----------
+    nodes : (K, 3), segments : list of (m,) int, vertex_node : (N,) int, points : (N, 3)
+    spacing : float, optional
+        Sampling step of the polylines (default: 1/8 of the shortest non-zero edge, at least
+        1/2000 of the segment's length).
 
     Returns
     -------
     segment : (N,) int64, t : (N,) float64
     """
-    k = len(nodes)
+    from scipy.spatial import cKDTree
+
     n = len(points)
-    # Candidate (segment, index) pairs per node.
-    seg_id = np.concatenate([np.full(len(s), i) for i, s in enumerate(segments)]) if segments else \
-        np.zeros(0, int)
-    pos = np.concatenate([np.arange(len(s)) for s in segments]) if segments else np.zeros(0, int)
-    node = np.concatenate(segments) if segments else np.zeros(0, int)
-    seglen = []
-    arcs = []
-    for s in segments:
-        d = np.linalg.norm(np.diff(nodes[s], axis=0), axis=1) if len(s) > 1 else np.zeros(0)
-        a = np.concatenate([[0.0], np.cumsum(d)])
-        arcs.append(a)
-        seglen.append(a[-1])
-    arc = np.concatenate(arcs) if arcs else np.zeros(0)
-    offsets = np.concatenate([[0], np.cumsum([len(s) for s in segments])]).astype(np.int64)
+    k = len(nodes)
     best_seg = np.full(n, -1, dtype=np.int64)
     best_t = np.zeros(n)
     best_d = np.full(n, np.inf)
-    # For every candidate (node occurrence), evaluate the vertices of that node.
     order = np.argsort(vertex_node, kind="stable")
     vstart = np.searchsorted(vertex_node[order], np.arange(k + 1))
-    for c in range(len(node)):
-        vs = order[vstart[node[c]]:vstart[node[c] + 1]]
+    for s, seg in enumerate(segments):
+        members = np.unique(seg)
+        vs = np.concatenate([order[vstart[m]:vstart[m + 1]] for m in members])
         if len(vs) == 0:
             continue
-        s = seg_id[c]
-        g = offsets[s] + pos[c]
-        p = points[vs]
-        cand_d = np.full(len(vs), np.inf)
-        cand_a = np.full(len(vs), arc[g])
-        for nb in (g - 1, g + 1):
-            if nb < offsets[s] or nb >= offsets[s + 1]:
-                continue
-            a, b = nodes[node[g]], nodes[node[nb]]
-            ab = b - a
-            L2 = float(ab @ ab)
-            u = np.clip(((p - a) @ ab) / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(vs))
-            d = np.linalg.norm(p - (a + u[:, None] * ab), axis=1)
-            better = d < cand_d
-            cand_d = np.where(better, d, cand_d)
-            cand_a = np.where(better, arc[g] + u * (arc[nb] - arc[g]), cand_a)
-        if not np.isfinite(cand_d).any():
-            cand_d = np.linalg.norm(p - nodes[node[g]], axis=1)
-        take = cand_d < best_d[vs]
-        best_d[vs[take]] = cand_d[take]
+        pts = nodes[seg]
+        if len(seg) == 1:
+            d = np.linalg.norm(points[vs] - pts[0], axis=1)
+            t = np.zeros(len(vs))
+        else:
+            step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+            total = float(step.sum())
+            if total <= 0:
+                d = np.linalg.norm(points[vs] - pts[0], axis=1)
+                t = np.zeros(len(vs))
+            else:
+                h = spacing or max(step[step > 0].min() / 8.0, total / 2000.0)
+                per = np.maximum(np.ceil(step / h).astype(int), 1)
+                u = np.concatenate([np.arange(c) / c for c in per] + [np.array([1.0])])
+                e = np.concatenate([np.full(c, i) for i, c in enumerate(per)] + [[len(step) - 1]])
+                samples = pts[e] + u[:, None] * (pts[e + 1] - pts[e])
+                arc = np.concatenate([[0.0], np.cumsum(step)])
+                sarc = arc[e] + u * step[e]
+                d, idx = cKDTree(samples).query(points[vs])
+                t = sarc[idx] / total
+        take = d < best_d[vs]
+        best_d[vs[take]] = d[take]
         best_seg[vs[take]] = s
-        L = seglen[s]
-        best_t[vs[take]] = cand_a[take] / L if L > 0 else 0.0
+        best_t[vs[take]] = t[take]
     return best_seg, np.clip(best_t, 0.0, 1.0)
 
 

@@ -1,0 +1,498 @@
+"""HOST aggregation hierarchy + JIT algebraic multigrid for ``M = diag(c) + Lap_w``.
+
+``Lap_w`` is the (positive semi-definite) graph Laplacian of non-negative edge weights, so ``M``
+is a symmetric M-matrix, positive definite when ``c > 0``. This is the operator
+``P = W_H + W_L^½ (−L) W_L^½`` that preconditions the contraction's normal equations
+(:func:`jaxskel.contraction.step`), whose condition number grows like ``W_L λ_max / W_H``.
+
+The split follows the rest of the package:
+
+* :func:`build_hierarchy` (host, numpy, once per graph) coarsens the *graph* by repeated pairwise
+  matching and stores fixed index arrays: fine→coarse maps, coarse edge lists and padded
+  neighbour tables.
+* :func:`setup` (jit) computes the *numbers* from the current slot weights: Galerkin coarse
+  operators ``A_{l+1} = Pᵀ A_l P`` for piecewise-constant aggregation ``P`` (coarse edge weight =
+  sum of the fine edge weights between two aggregates, coarse ``c`` = sum over the aggregate),
+  with ``segment_sum`` over the fixed maps, and the inverse of the coarsest operator.
+* :func:`vcycle` (jit) applies one multigrid cycle: a fixed, symmetric positive definite linear
+  map ``r ↦ z ≈ M⁻¹ r``, usable as a CG preconditioner; :func:`solve` runs that CG.
+
+Method: unsmoothed (plain) aggregation with double pairwise matching, as in Notay's AGMG
+(Notay 2010, "An aggregation-based algebraic multigrid method", ETNA 37), with two departures:
+the matching uses only the graph (the weights change every contraction iteration, the graph does
+not), and the K-cycle (inner *flexible* CG at each level, a non-linear map) is replaced by a
+fixed polynomial cycle: at each coarse level the cycle is applied ``gamma`` times as a
+stationary iteration (a W-cycle for ``gamma = 2``), and the coarse correction is over-corrected by
+``alpha`` (Blaheta's over-correction for plain aggregation). Smoothing is Jacobi-preconditioned
+Chebyshev, the same polynomial before and after the coarse correction, so the cycle is symmetric.
+
+Why the cycle is SPD: let ``S = I − q(D⁻¹A)D⁻¹A`` be the smoother's error propagation; its
+eigenvalues lie in ``(−1, 1)`` because the Chebyshev interval ends at an upper bound of
+``λ(D⁻¹A)``. If the coarse map ``B_c`` is SPD, ``Π = P B_c Pᵀ A`` is A-self-adjoint with
+non-negative eigenvalues, so ``E = S (I − αΠ) S ≺ I`` in the A-inner product and
+``B = (I − E) A⁻¹`` is SPD. By induction (and because ``1 − (1 − μ)^γ > 0`` for
+``μ ∈ (0, 2)``, the range the error bound gives when ``α < 2``) every level's map is SPD.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .errors import InputError
+from .solve import SolveInfo, spd_solve
+
+#: Matching sweeps per pairwise round: each sweep matches every edge that is the heaviest free
+#: edge at both of its ends; a few sweeps make the matching (nearly) maximal on mesh graphs.
+MATCH_SWEEPS = 16
+#: Pairwise matching rounds per level (two rounds: aggregates of about four nodes, AGMG's choice).
+ROUNDS_PER_LEVEL = 2
+#: Largest coarsest level :func:`build_hierarchy` accepts (its inverse is a dense matrix).
+COARSEST_MAX = 4096
+#: Relative shift added to the coarsest diagonal before inverting it, so that a component with
+#: ``c = 0`` (singular Laplacian block) still gives a finite inverse.
+COARSEST_SHIFT = 1e-12
+
+
+class Hierarchy(NamedTuple):
+    """Fixed index arrays of the aggregation hierarchy (a pytree; build with
+    :func:`build_hierarchy`). Level 0 is the input graph, level ``L = len(agg)`` the coarsest;
+    sizes are the arrays' shapes, so the pytree holds no Python numbers.
+
+    Attributes
+    ----------
+    slot_edge : (n·R,) int32
+        Level-0 edge of each input slot (row-major over ``ring``); ``E_0`` for padded and
+        self slots.
+    edges : tuple of (E_l, 2) int32, levels 0..L
+        Undirected edges ``(u, v)``, ``u < v``, each once.
+    nbr, nbr_edge : tuples of (n_l, R_l) int32, levels 0..L
+        Padded neighbour table of each level and the edge of each entry; padding points at the
+        row itself with edge ``E_l`` (an appended zero weight).
+    agg : tuple of (n_l,) int32, levels 0..L−1
+        Aggregate (node of level l+1) of each node.
+    members : tuple of (n_{l+1}, m_l) int32, levels 0..L−1
+        Nodes of each aggregate, padded with ``n_l`` (an appended zero row).
+    edge_coarse : tuple of (E_l,) int32, levels 0..L−1
+        Edge of level l+1 each edge adds to; ``E_{l+1}`` when both ends share an aggregate.
+    """
+
+    slot_edge: jax.Array
+    edges: tuple
+    nbr: tuple
+    nbr_edge: tuple
+    agg: tuple
+    members: tuple
+    edge_coarse: tuple
+
+
+class Levels(NamedTuple):
+    """Numbers of the hierarchy for one set of weights (from :func:`setup`).
+
+    Attributes
+    ----------
+    hierarchy : Hierarchy
+    weight : tuple of (E_l + 1,) float
+        Edge weights of each level, with a trailing 0 for padded table entries.
+    diag : tuple of (n_l,) float
+        Diagonal ``c + Σ_e w_e`` of each level's operator.
+    inv_diag : tuple of (n_l,) float
+        ``1 / diag`` where ``diag > 0``, else 0.
+    lam : tuple of () float
+        Upper bound of the spectrum of ``D⁻¹A`` at each level (Gershgorin, ≤ 2).
+    coarse_inverse : (n_L, n_L) float
+        Inverse of the coarsest operator, symmetrised.
+    """
+
+    hierarchy: Hierarchy
+    weight: tuple
+    diag: tuple
+    inv_diag: tuple
+    lam: tuple
+    coarse_inverse: jax.Array
+
+
+# --- host: graph coarsening ----------------------------------------------------------------------
+def _unique_edges(u: np.ndarray, v: np.ndarray, n: int):
+    """Undirected edges of the pairs ``(u, v)``, ``u ≠ v``: ``(E, 2)``, and each pair's edge."""
+    lo, hi = np.minimum(u, v), np.maximum(u, v)
+    key = lo.astype(np.int64) * n + hi
+    uniq, inv = np.unique(key, return_inverse=True)
+    return np.stack([uniq // n, uniq % n], axis=1), inv.reshape(-1)
+
+
+def _pair_round(n: int, edges: np.ndarray, mult: np.ndarray, seed: int) -> np.ndarray:
+    """One round of deterministic pairwise aggregation. Returns the representative (n,) int64.
+
+    Heavy-edge matching: an edge's priority is its multiplicity (the number of input edges it
+    stands for, which favours compact aggregates), ties broken by a fixed pseudo-random order.
+    Nodes left unmatched join the matched neighbour of highest priority; isolated nodes are
+    paired in index order (their coarse correction is harmless, and it lets padded rows and
+    collapsed components coarsen away).
+    """
+    rep = np.arange(n, dtype=np.int64)
+    E = len(edges)
+    deg = np.bincount(edges.reshape(-1), minlength=n) if E else np.zeros(n, np.int64)
+    if E:
+        tie = np.random.default_rng(seed).permutation(E)
+        key = mult.astype(np.int64) * E + tie  # unique per edge
+        u = np.concatenate([edges[:, 0], edges[:, 1]])
+        v = np.concatenate([edges[:, 1], edges[:, 0]])
+        k = np.concatenate([key, key])
+        order = np.lexsort((k, u))
+        u, v, k = u[order], v[order], k[order]
+        mate = np.full(n, -1, np.int64)
+        for _ in range(MATCH_SWEEPS):
+            free = (mate[u] < 0) & (mate[v] < 0)
+            if not free.any():
+                break
+            uf, vf, kf = u[free], v[free], k[free]
+            last = np.r_[uf[1:] != uf[:-1], True]  # rows are sorted by key: last is heaviest
+            best = np.full(n, -1, np.int64)
+            best[uf[last]] = kf[last]
+            pick = (best[uf] == kf) & (best[vf] == kf)
+            mate[uf[pick]] = vf[pick]
+        matched = mate >= 0
+        rep[matched] = np.minimum(np.flatnonzero(matched), mate[matched])
+        # Leftovers join the heaviest matched neighbour's pair.
+        join = (~matched[u]) & matched[v]
+        uj, vj = u[join], v[join]
+        last = np.r_[uj[1:] != uj[:-1], True]
+        rep[uj[last]] = rep[vj[last]]
+    iso = np.flatnonzero(deg == 0)
+    rep[iso] = iso[(np.arange(len(iso)) // 2) * 2]
+    return rep
+
+
+def _coarsen(n: int, edges: np.ndarray, mult: np.ndarray, seed: int):
+    """Compose ``ROUNDS_PER_LEVEL`` pairwise rounds: ``agg (n,)``, coarse size, coarse edges,
+    their multiplicities, and each fine edge's coarse edge (−1 inside an aggregate)."""
+    agg = np.arange(n, dtype=np.int64)
+    emap = np.arange(len(edges), dtype=np.int64)
+    nc, ce, cm = n, edges, mult
+    for r in range(ROUNDS_PER_LEVEL):
+        rep = _pair_round(nc, ce, cm, seed + r)
+        uniq, step = np.unique(rep, return_inverse=True)
+        nc_new = len(uniq)
+        a, b = step[ce[:, 0]], step[ce[:, 1]]
+        keep = a != b
+        ce_new, inv = _unique_edges(a[keep], b[keep], nc_new)
+        cm_new = np.bincount(inv, weights=cm[keep], minlength=len(ce_new)).astype(np.int64)
+        emap_step = np.full(len(ce), -1, np.int64)
+        emap_step[keep] = inv
+        ok = emap >= 0
+        emap[ok] = emap_step[emap[ok]]
+        agg = step[agg]
+        nc, ce, cm = nc_new, ce_new, cm_new
+        if nc == n:  # nothing to coarsen (cannot happen with n > 1, kept as a guard)
+            break
+    return agg, nc, ce, cm, emap
+
+
+def _table(n: int, edges: np.ndarray):
+    """Padded neighbour table ``(n, R)`` and edge index of each entry (padding: own row, E)."""
+    E = len(edges)
+    u = np.concatenate([edges[:, 0], edges[:, 1]])
+    v = np.concatenate([edges[:, 1], edges[:, 0]])
+    e = np.concatenate([np.arange(E), np.arange(E)])
+    order = np.argsort(u, kind="stable")
+    u, v, e = u[order], v[order], e[order]
+    deg = np.bincount(u, minlength=n)
+    R = max(int(deg.max()) if n else 1, 1)
+    start = np.concatenate([[0], np.cumsum(deg)[:-1]])
+    pos = np.arange(len(u)) - start[u]
+    nbr = np.repeat(np.arange(n)[:, None], R, axis=1)
+    nbr_edge = np.full((n, R), E, np.int64)
+    nbr[u, pos] = v
+    nbr_edge[u, pos] = e
+    return nbr, nbr_edge
+
+
+def _members(agg: np.ndarray, nc: int) -> np.ndarray:
+    """Fine nodes of each aggregate, ``(nc, m)`` padded with ``len(agg)``."""
+    n = len(agg)
+    order = np.argsort(agg, kind="stable")
+    size = np.bincount(agg, minlength=nc)
+    start = np.concatenate([[0], np.cumsum(size)[:-1]])
+    pos = np.arange(n) - start[agg[order]]
+    out = np.full((nc, max(int(size.max()), 1)), n, np.int64)
+    out[agg[order], pos] = order
+    return out
+
+
+def build_hierarchy(ring, ring_mask, *, coarsest: int = 256, max_levels: int = 12) -> Hierarchy:
+    """Host: coarsen the graph of a neighbourhood table into a fixed aggregation hierarchy.
+
+    Parameters
+    ----------
+    ring : (n, R) int
+        Neighbour of each slot (as :class:`jaxskel.laplacian.Neighbourhoods`).
+    ring_mask : (n, R) bool
+        Valid slots. Rows with no valid slot (isolated or padded vertices) are allowed.
+    coarsest : int
+        Coarsen until at most this many nodes remain (the coarsest level is inverted densely).
+    max_levels : int
+        Upper bound on the number of coarsening steps.
+
+    Returns
+    -------
+    Hierarchy
+        Deterministic: the same graph always gives the same arrays.
+
+    Raises
+    ------
+    InputError
+        If the arrays are malformed, or ``max_levels`` stops the coarsening above
+        ``COARSEST_MAX`` nodes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ring = np.array([[1, 0], [0, 2], [1, 2]]); mask = np.array([[1, 0], [1, 1], [1, 0]], bool)
+    >>> h = build_hierarchy(ring, mask, coarsest=1)
+    >>> [len(a) for a in h.agg], h.edges[0].tolist()
+    ([3], [[0, 1], [1, 2]])
+    """
+    ring = np.asarray(ring)
+    ring_mask = np.asarray(ring_mask, bool)
+    if ring.ndim != 2 or ring.shape != ring_mask.shape:
+        raise InputError(f"multigrid.build_hierarchy: ring {ring.shape} and ring_mask "
+                         f"{ring_mask.shape} must be two arrays of the same (n, R) shape.")
+    n, R = ring.shape
+    if n == 0:
+        raise InputError("multigrid.build_hierarchy: the graph has no vertices.")
+    if coarsest < 1 or max_levels < 0:
+        raise InputError("multigrid.build_hierarchy: coarsest must be >= 1 and max_levels >= 0.")
+    rows = np.repeat(np.arange(n, dtype=np.int64), R)
+    cols = ring.reshape(-1).astype(np.int64)
+    ok = ring_mask.reshape(-1) & (cols != rows)
+    if np.any(ok & ((cols < 0) | (cols >= n))):
+        raise InputError("multigrid.build_hierarchy: ring holds indices outside [0, n); pad "
+                         "unused slots with the row's own index and mask them out.")
+    edges, inv = _unique_edges(rows[ok], cols[ok], n)
+    slot_edge = np.full(n * R, len(edges), np.int64)
+    slot_edge[ok] = inv
+
+    mult = np.ones(len(edges), np.int64)
+    sizes, all_edges, aggs, emaps = [n], [edges], [], []
+    nl, el = n, edges
+    while nl > coarsest and len(aggs) < max_levels:
+        agg, nc, ce, cm, emap = _coarsen(nl, el, mult, seed=len(aggs))
+        if nc == nl:
+            break
+        aggs.append(agg)
+        emaps.append(emap)
+        sizes.append(nc)
+        all_edges.append(ce)
+        nl, el, mult = nc, ce, cm
+    if nl > COARSEST_MAX:
+        raise InputError(f"multigrid.build_hierarchy: {len(aggs)} levels leave {nl} nodes, more "
+                         f"than the coarsest dense solve allows ({COARSEST_MAX}); raise "
+                         "max_levels or lower coarsest.")
+
+    def i32(a):
+        return jnp.asarray(np.asarray(a, np.int32))
+
+    tables = [_table(s, e) for s, e in zip(sizes, all_edges, strict=True)]
+    return Hierarchy(
+        slot_edge=i32(slot_edge),
+        edges=tuple(i32(e.reshape(-1, 2)) for e in all_edges),
+        nbr=tuple(i32(t[0]) for t in tables),
+        nbr_edge=tuple(i32(t[1]) for t in tables),
+        agg=tuple(i32(a) for a in aggs),
+        members=tuple(i32(_members(a, s)) for a, s in zip(aggs, sizes[1:], strict=True)),
+        edge_coarse=tuple(i32(np.where(m >= 0, m, len(all_edges[i + 1])))
+                          for i, m in enumerate(emaps)),
+    )
+
+
+# --- jit: numbers --------------------------------------------------------------------------------
+def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
+    """Galerkin coarse operators of ``M = diag(c) + Lap_w`` for the current weights.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    w : (n, R) float
+        Slot weights, ``≥ 0``, zero on padded slots: ``M x = c·x − L x`` with ``L`` as in
+        :func:`jaxskel.laplacian.apply`. The edge ``{i, j}`` gets ``½ (w_ij + w_ji)``, summed
+        over the slots that name it: the symmetric part of ``−L``'s off-diagonal (exact for mesh
+        graphs, whose two slots of an edge carry the same weight).
+    c : (n,) float
+        Diagonal mass, ``≥ 0`` (``> 0`` on every connected component for ``M`` to be
+        definite).
+
+    Returns
+    -------
+    Levels
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp, numpy as np
+    >>> ring = np.array([[1], [0]]); h = build_hierarchy(ring, np.ones((2, 1), bool))
+    >>> lv = setup(h, jnp.ones((2, 1)), jnp.ones(2))
+    >>> np.round(np.asarray(lv.coarse_inverse) * 3, 6).tolist()
+    [[2.0, 1.0], [1.0, 2.0]]
+    """
+    dtype = jnp.result_type(w.dtype, c.dtype, jnp.float32)
+    n_lev = len(h.edges)
+    a = 0.5 * jax.ops.segment_sum(w.reshape(-1).astype(dtype), h.slot_edge,
+                                  num_segments=h.edges[0].shape[0] + 1)[:-1]
+    cl = c.astype(dtype)
+    weights, diags, invs, lams = [], [], [], []
+    for lvl in range(n_lev):
+        a_ext = jnp.concatenate([a, jnp.zeros((1,), dtype)])
+        deg = jnp.sum(a_ext[h.nbr_edge[lvl]], axis=1)
+        d = cl + deg
+        ok = d > 0
+        inv = jnp.where(ok, 1.0 / jnp.where(ok, d, 1.0), 0.0)
+        weights.append(a_ext)
+        diags.append(d)
+        invs.append(inv)
+        # ρ(D⁻¹A) ≤ 1 + max_i deg_i / d_i ≤ 2 (Gershgorin on D^-1/2 A D^-1/2's similar D⁻¹A).
+        lams.append(1.0 + jnp.max(deg * inv))
+        if lvl + 1 < n_lev:
+            ne = h.edges[lvl + 1].shape[0]
+            a = jax.ops.segment_sum(a, h.edge_coarse[lvl], num_segments=ne + 1)[:-1]
+            cl = jax.ops.segment_sum(cl, h.agg[lvl], num_segments=h.nbr[lvl + 1].shape[0])
+    # Coarsest: dense, shifted slightly so that a singular block (c = 0) stays invertible.
+    d = diags[-1]
+    e = h.edges[-1]
+    nc = d.shape[0]
+    scale = jnp.max(d)
+    dd = jnp.where(d > 0, d, jnp.where(scale > 0, scale, 1.0)) + COARSEST_SHIFT * scale
+    dense = jnp.diag(dd)
+    we = weights[-1][:-1]
+    dense = dense.at[e[:, 0], e[:, 1]].add(-we).at[e[:, 1], e[:, 0]].add(-we)
+    chol = jnp.linalg.cholesky(dense)
+    inv_c = jax.scipy.linalg.cho_solve((chol, True), jnp.eye(nc, dtype=dtype))
+    inv_c = 0.5 * (inv_c + inv_c.T)
+    return Levels(h, tuple(weights), tuple(diags), tuple(invs), tuple(lams), inv_c)
+
+
+# --- jit: the cycle ------------------------------------------------------------------------------
+def level_matvec(levels: Levels, lvl: int, x: jax.Array) -> jax.Array:
+    """``A_l x`` for ``x`` (n_l, d) (gathers only)."""
+    h = levels.hierarchy
+    wt = levels.weight[lvl][h.nbr_edge[lvl]]
+    return levels.diag[lvl][:, None] * x - jnp.einsum("nr,nrd->nd", wt, x[h.nbr[lvl]])
+
+
+def _chebyshev(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float):
+    """Jacobi–Chebyshev smoothing from zero (Saad, *Iterative Methods*, Alg. 12.1) on
+    ``[λ/ratio, λ]``: returns ``x = q(D⁻¹A) D⁻¹ r`` and the residual ``r − A x``."""
+    hi = levels.lam[lvl]
+    lo = hi / ratio
+    theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
+    sigma = theta / delta
+    inv = levels.inv_diag[lvl][:, None]
+    dx = inv * r / theta
+    x = dx
+    res = r - level_matvec(levels, lvl, dx)
+    rho = 1.0 / sigma
+    for _ in range(degree - 1):
+        rho_new = 1.0 / (2.0 * sigma - rho)
+        dx = rho_new * rho * dx + (2.0 * rho_new / delta) * inv * res
+        x = x + dx
+        res = res - level_matvec(levels, lvl, dx)
+        rho = rho_new
+    return x, res
+
+
+def _cycle(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float, gamma: int,
+           alpha: float) -> jax.Array:
+    h = levels.hierarchy
+    if lvl == len(h.agg):
+        return levels.coarse_inverse @ r
+    x, res = _chebyshev(levels, lvl, r, degree, ratio)
+    zero = jnp.zeros((1,) + res.shape[1:], res.dtype)
+    rc = jnp.sum(jnp.concatenate([res, zero])[h.members[lvl]], axis=1)
+    ec = _cycle(levels, lvl + 1, rc, degree, ratio, gamma, alpha)
+    if gamma > 1 and lvl + 1 < len(h.agg):
+        def again(_, e):
+            return e + _cycle(levels, lvl + 1, rc - level_matvec(levels, lvl + 1, e), degree,
+                              ratio, gamma, alpha)
+        ec = jax.lax.fori_loop(1, gamma, again, ec)
+    x = x + alpha * ec[h.agg[lvl]]
+    res = r - level_matvec(levels, lvl, x)
+    dx, _ = _chebyshev(levels, lvl, res, degree, ratio)
+    return x + dx
+
+
+def vcycle(levels: Levels, r: jax.Array, *, degree: int = 2, ratio: float = 4.0, gamma: int = 2,
+           alpha: float = 1.0) -> jax.Array:
+    """One multigrid cycle ``z = B r``, a fixed SPD approximation of ``M⁻¹``.
+
+    Parameters
+    ----------
+    levels : Levels
+        From :func:`setup`.
+    r : (n, d) or (n,) float
+        Right-hand sides (columns are independent).
+    degree : int
+        Chebyshev smoothing steps before and after each coarse correction.
+    ratio : float
+        The smoother targets ``[λ/ratio, λ]`` of ``D⁻¹A``.
+    gamma : int
+        Coarse-level repetitions (1: V-cycle, 2: W-cycle), as a fixed stationary iteration.
+    alpha : float
+        Over-correction of the coarse correction, in ``(0, 2)``.
+
+    Returns
+    -------
+    (n, d) or (n,) float
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp, numpy as np
+    >>> ring = np.array([[1], [0]]); h = build_hierarchy(ring, np.ones((2, 1), bool))
+    >>> lv = setup(h, jnp.ones((2, 1)), jnp.ones(2))
+    >>> np.round(np.asarray(vcycle(lv, jnp.array([3.0, 0.0]))), 6).tolist()
+    [2.0, 1.0]
+    """
+    vec = r.ndim == 1
+    z = _cycle(levels, 0, r[:, None] if vec else r, degree, ratio, gamma, alpha)
+    return z[:, 0] if vec else z
+
+
+def solve(levels: Levels, matvec, b: jax.Array, x0: jax.Array | None = None, *,
+          tol: float = 1e-8, maxiter: int = 100, **cycle) -> tuple[jax.Array, SolveInfo]:
+    """CG on ``matvec`` preconditioned by :func:`vcycle` (through :func:`jaxskel.solve.spd_solve`,
+    so gradients flow by implicit differentiation).
+
+    Parameters
+    ----------
+    levels : Levels
+        From :func:`setup` for (an approximation of) the operator of ``matvec``.
+    matvec : callable
+        ``(n, d) -> (n, d)``, symmetric positive definite.
+    b : (n, d) float
+    x0 : (n, d) float, optional
+        Warm start (default zero).
+    tol, maxiter : float, int
+        Stop when every column's relative residual is below ``tol`` or after ``maxiter`` steps.
+    **cycle
+        Options of :func:`vcycle`.
+
+    Returns
+    -------
+    x : (n, d) float
+    info : SolveInfo
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp, numpy as np
+    >>> ring = np.array([[1], [0]]); h = build_hierarchy(ring, np.ones((2, 1), bool))
+    >>> w, c = jnp.ones((2, 1)), jnp.ones(2)
+    >>> lv = setup(h, w, c)
+    >>> mv = lambda x: c[:, None] * x + jnp.sum(w, 1)[:, None] * x - x[::-1]
+    >>> x, info = solve(lv, mv, jnp.array([[3.0], [0.0]]))
+    >>> np.round(np.asarray(x[:, 0]), 6).tolist(), int(info.iterations) <= 2
+    ([2.0, 1.0], True)
+    """
+    x0 = jnp.zeros_like(b) if x0 is None else x0
+    return spd_solve(matvec, b, x0, lambda r: vcycle(levels, r, **cycle), tol=tol,
+                     maxiter=maxiter)

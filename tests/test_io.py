@@ -1,0 +1,91 @@
+"""One test per bad-input case: each raises jaxskel.InputError naming the problem."""
+
+import numpy as np
+import pytest
+import trimesh
+
+import jaxskel
+from jaxskel import InputError
+
+
+def test_input_error_is_value_error():
+    assert issubclass(InputError, ValueError)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(InputError, match="no such file"):
+        jaxskel.load(tmp_path / "nope.obj")
+
+
+def test_empty_file(tmp_path):
+    p = tmp_path / "empty.obj"
+    p.write_text("")
+    with pytest.raises(InputError, match="empty"):
+        jaxskel.load(p)
+
+
+def test_unreadable_file(tmp_path):
+    p = tmp_path / "junk.off"
+    p.write_bytes(b"OFF\n3 1 0\nthis is not a mesh\n")
+    with pytest.raises(InputError):
+        jaxskel.load(p)
+
+
+def test_no_faces(tmp_path):
+    p = tmp_path / "points.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    with pytest.raises(InputError, match="face"):
+        jaxskel.load(p)
+    with pytest.raises(InputError, match="no faces"):
+        jaxskel.load((np.zeros((3, 3)), np.zeros((0, 3), int)))
+
+
+def test_nan_and_inf_coordinates():
+    m = trimesh.creation.icosphere(subdivisions=1)
+    for bad in (np.nan, np.inf):
+        v = m.vertices.copy()
+        v[5, 1] = bad
+        with pytest.raises(InputError, match="NaN or inf"):
+            jaxskel.load((v, m.faces))
+
+
+def test_face_index_out_of_range():
+    m = trimesh.creation.icosphere(subdivisions=1)
+    f = m.faces.copy()
+    f[0, 0] = len(m.vertices)
+    with pytest.raises(InputError, match="out of range|must lie in"):
+        jaxskel.load((m.vertices, f))
+    f[0, 0] = -1
+    with pytest.raises(InputError, match="must lie in"):
+        jaxskel.load((m.vertices, f))
+
+
+def test_wrong_shapes_and_types():
+    with pytest.raises(InputError, match=r"\(N, 3\)"):
+        jaxskel.load((np.zeros((4, 2)), np.array([[0, 1, 2]])))
+    with pytest.raises(InputError, match="triangles"):
+        jaxskel.load((np.zeros((4, 3)), np.array([[0, 1, 2, 3]])))
+    with pytest.raises(InputError, match="integers"):
+        jaxskel.load((np.eye(3), np.array([[0.0, 1.5, 2.0]])))
+    with pytest.raises(InputError, match="expected a path"):
+        jaxskel.load(42)
+
+
+def test_all_vertices_coincide():
+    with pytest.raises(InputError, match="coincide"):
+        jaxskel.load((np.ones((3, 3)), np.array([[0, 1, 2]])))
+
+
+def test_only_degenerate_faces():
+    v = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0.0]])
+    with pytest.raises(InputError, match="no usable triangle"):
+        jaxskel.load((v, np.array([[0, 1, 2]])))
+
+
+def test_file_formats_roundtrip(tmp_path):
+    m = trimesh.creation.icosphere(subdivisions=2)
+    for ext in ("obj", "ply", "off", "stl", "glb"):
+        p = tmp_path / f"s.{ext}"
+        m.export(p)
+        g = jaxskel.load(p)
+        assert g.n == len(m.vertices) and len(g.faces) == len(m.faces)

@@ -1,0 +1,112 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import trimesh
+
+import jaxskel
+from jaxskel import laplacian as lap
+
+
+def _dense_cot_laplacian(v, f):
+    """Reference: the cotangent Laplacian assembled face by face."""
+    n = len(v)
+    rows, cols, vals = [], [], []
+    for a, b, c in f:
+        for i, j, o in ((a, b, c), (b, c, a), (c, a, b)):
+            e1, e2 = v[i] - v[o], v[j] - v[o]
+            cot = e1 @ e2 / np.linalg.norm(np.cross(e1, e2))
+            rows += [i, j]
+            cols += [j, i]
+            vals += [cot, cot]
+    W = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).toarray()
+    return W - np.diag(W.sum(1))
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    m = trimesh.creation.icosphere(subdivisions=2)
+    rng = np.random.default_rng(1)
+    v = m.vertices + 0.02 * rng.normal(size=m.vertices.shape)  # irregular, some obtuse angles
+    g = jaxskel.load((v, m.faces))
+    return g, lap.from_graph(g)
+
+
+def _dense(g, nb, w):
+    W = np.zeros((g.n, g.n))
+    i, k = np.nonzero(np.asarray(nb.ring_mask))
+    np.add.at(W, (i, np.asarray(nb.ring)[i, k]), np.asarray(w)[i, k])
+    return W - np.diag(W.sum(1))
+
+
+def test_matches_reference_and_is_symmetric(sphere):
+    g, nb = sphere
+    w = lap.cotangent_weights(jnp.asarray(g.positions), nb)
+    L = _dense(g, nb, w)
+    ref = _dense_cot_laplacian(g.positions, g.faces)
+    # Weights are clamped to be non-negative; everything else is exact.
+    refw = ref - np.diag(np.diag(ref))
+    refw = np.clip(refw, 0, None)
+    refw = refw - np.diag(refw.sum(1))
+    np.testing.assert_allclose(L, refw, atol=1e-10)
+    np.testing.assert_allclose(L, L.T, atol=1e-12)
+    np.testing.assert_allclose(L @ np.ones(g.n), 0, atol=1e-10)
+
+
+def test_apply_transpose_and_diagonal(sphere, rng):
+    g, nb = sphere
+    x = jnp.asarray(g.positions)
+    w = lap.cotangent_weights(x, nb)
+    L = _dense(g, nb, w)
+    y = rng.normal(size=(g.n, 3))
+    np.testing.assert_allclose(lap.apply(w, nb, jnp.asarray(y)), L @ y, atol=1e-10)
+    np.testing.assert_allclose(lap.apply_transpose(w, nb, jnp.asarray(y)), L.T @ y, atol=1e-10)
+    d = rng.uniform(0.5, 2.0, size=g.n)
+    np.testing.assert_allclose(lap.normal_diagonal(w, nb, jnp.asarray(d)),
+                               np.diag(L.T @ np.diag(d) @ L), rtol=1e-10)
+
+
+def test_rotation_and_scale_invariance_of_weights(sphere, rng):
+    g, nb = sphere
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    x = jnp.asarray(g.positions)
+    w1 = lap.cotangent_weights(x, nb)
+    w2 = lap.cotangent_weights(7.5 * x @ q.T, nb)
+    np.testing.assert_allclose(w1, w2, atol=1e-9)
+
+
+def test_degenerate_triangles_stay_finite_with_finite_gradients(sphere):
+    g, nb = sphere
+    x = np.asarray(g.positions).copy()
+    f = g.faces[0]
+    x[f[1]] = x[f[0]]  # a zero-length edge and a zero-area face
+    x[g.faces[5, 2]] = 0.5 * (x[g.faces[5, 0]] + x[g.faces[5, 1]])  # a flat face
+    x = jnp.asarray(x)
+    w = lap.cotangent_weights(x, nb)
+    assert np.isfinite(np.asarray(w)).all()
+    area = lap.one_ring_areas(x, nb)
+    assert np.isfinite(np.asarray(area)).all()
+    grad = jax.grad(lambda y: jnp.sum(lap.cotangent_weights(y, nb) ** 2)
+                    + jnp.sum(lap.one_ring_areas(y, nb)))(x)
+    assert np.isfinite(np.asarray(grad)).all()
+
+
+def test_one_ring_areas_sum_to_three_times_area():
+    m = trimesh.creation.icosphere(subdivisions=2)
+    g = jaxskel.load(m)
+    nb = lap.from_graph(g)
+    a = lap.one_ring_areas(jnp.asarray(g.positions), nb)
+    np.testing.assert_allclose(float(a.sum()), 3 * trimesh.Trimesh(g.positions, g.faces).area,
+                               rtol=1e-12)
+
+
+def test_padding_rows_are_inert(sphere):
+    g, nb = sphere
+    nbp = lap.from_graph(g, g.n + 40, nb.ring.shape[1] + 3)
+    x = jnp.zeros((g.n + 40, 3)).at[: g.n].set(g.positions)
+    w = lap.cotangent_weights(x, nbp)
+    np.testing.assert_allclose(w[: g.n, : nb.ring.shape[1]], lap.cotangent_weights(
+        jnp.asarray(g.positions), nb), atol=1e-12)
+    assert float(jnp.abs(w[g.n:]).max()) == 0.0
+    assert float(jnp.abs(lap.apply(w, nbp, x)[g.n:]).max()) == 0.0

@@ -1,0 +1,94 @@
+import numpy as np
+import pytest
+import trimesh
+
+import jaxskel
+from jaxskel.meshgraph import MeshGraph
+
+
+def _slots(g: MeshGraph):
+    i = np.repeat(np.arange(g.n), g.ring.shape[1])[g.ring_mask.ravel()]
+    j = g.ring[g.ring_mask]
+    return set(zip(i.tolist(), j.tolist(), strict=True))
+
+
+def test_icosphere_neighbourhoods_are_one_rings():
+    m = trimesh.creation.icosphere(subdivisions=2)
+    g = jaxskel.load(m)
+    assert g.n == len(m.vertices)
+    assert g.report["closed"] and g.report["components"] == 1
+    slots = _slots(g)
+    edges = {tuple(e) for e in m.edges_unique.tolist()}
+    assert slots == edges | {(b, a) for a, b in edges}
+    # Every slot on a closed manifold has exactly two opposite vertices, forming triangles.
+    assert g.opposite_mask[g.ring_mask].all()
+    faces = {tuple(sorted(f)) for f in m.faces.tolist()}
+    i, k = np.nonzero(g.ring_mask)
+    for p in range(2):
+        tri = np.sort(np.stack([i, g.ring[i, k], g.opposite[i, k, p]], 1), axis=1)
+        assert {tuple(t) for t in tri.tolist()} <= faces
+
+
+def test_soup_is_welded_and_mapped(rng):
+    m = trimesh.creation.box()
+    soup = m.vertices[m.faces].reshape(-1, 3)  # 36 vertices, every face on its own
+    faces = np.arange(len(soup)).reshape(-1, 3)
+    g = jaxskel.load((soup, faces))
+    assert g.n == 8 and g.report["welded"] == 28 and g.report["closed"]
+    np.testing.assert_allclose(g.vertices[g.vertex_of_input], soup, atol=1e-12)
+
+
+def test_degenerate_duplicate_and_unreferenced():
+    m = trimesh.creation.icosphere(subdivisions=1)
+    v = np.vstack([m.vertices, [[5.0, 5.0, 5.0]]])  # an unreferenced vertex
+    f = np.vstack([m.faces, m.faces[:3], m.faces[:2, ::-1], [[0, 0, 1]], [[0, 1, 1]]])
+    g = jaxskel.load((v, f))
+    assert g.report["duplicate_faces"] == 5
+    assert g.report["degenerate_faces"] == 2
+    assert g.report["unreferenced_vertices"] == 1
+    assert len(g.faces) == len(m.faces)
+    assert 0 <= g.vertex_of_input[-1] < g.n
+
+
+def test_units_and_rigid_motion_do_not_change_normalised_graph(rng):
+    m = trimesh.creation.icosphere(subdivisions=2)
+    g1 = jaxskel.load(m)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    v2 = (m.vertices @ q.T) * 1000.0 + np.array([3e3, -2e3, 7e2])
+    g2 = jaxskel.load((v2, m.faces))
+    np.testing.assert_array_equal(g1.ring, g2.ring)
+    np.testing.assert_allclose(g2.positions, g1.positions @ q.T, atol=1e-9)
+    np.testing.assert_allclose(g2.vertices, v2, rtol=1e-12, atol=1e-9)
+
+
+def test_touching_components_are_bridged():
+    a = trimesh.creation.icosphere(subdivisions=2)
+    b = a.copy()
+    b.apply_translation([2.0 + 1e-3, 0, 0])  # touching spheres (gap ≪ edge length)
+    far = a.copy()
+    far.apply_translation([0, 10.0, 0])
+    g = jaxskel.load(trimesh.util.concatenate([a, b]))
+    assert g.report["bridges"] > 0 and g.report["components"] == 1
+    g2 = jaxskel.load(trimesh.util.concatenate([a, far]))
+    assert g2.report["bridges"] == 0 and g2.report["components"] == 2
+    assert jaxskel.load(trimesh.util.concatenate([a, b]), bridge=False).report["bridges"] == 0
+
+
+def test_spurious_long_edge_is_excluded():
+    m = trimesh.creation.icosphere(subdivisions=3)
+    far = m.copy()
+    far.apply_translation([30.0, 0, 0])
+    both = trimesh.util.concatenate([m, far])
+    n = len(m.vertices)
+    # A sliver triangle joining the two spheres across a gap 200× the edge length.
+    spurious = np.array([[0, n, m.vertex_neighbors[0][0]]])
+    g = jaxskel.load((both.vertices, np.vstack([both.faces, spurious])))
+    assert g.report["spurious_edge_faces"] == 1
+    assert g.report["components"] == 2
+
+
+def test_padding_slots_point_at_own_row():
+    g = jaxskel.load(trimesh.creation.cylinder(radius=1, height=2, sections=16))
+    i, k = np.nonzero(~g.ring_mask)
+    assert np.all(g.ring[i, k] == i)
+    assert np.all(g.opposite[~g.opposite_mask] == np.nonzero(~g.opposite_mask)[0])
