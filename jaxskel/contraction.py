@@ -46,6 +46,8 @@ class ContractionParams:
         Initial attraction weight ``W_H⁰`` (Au: 1).
     sl : float
         Growth factor of ``W_L`` per iteration (Au: 2).
+    wh_exponent : float
+        ``W_H,i = W_H⁰ (A⁰ᵢ/Aᵢ)^wh_exponent`` (Au: 1/2).
     max_iterations : int
         Upper bound on outer iterations (static: the scan length).
     volume_ratio : float
@@ -64,10 +66,11 @@ class ContractionParams:
     wl0: float = 0.1
     wh0: float = 1.0
     sl: float = 3.0
+    wh_exponent: float = 0.5
     max_iterations: int = _static(8)
     volume_ratio: float = _static(1e-5)
     area_ratio: float = _static(2e-3)
-    sheet_area_ratio: float = _static(2e-2)
+    sheet_area_ratio: float = _static(1.0)
     cg_tol: float = _static(1e-6)
     cg_max_iterations: int = _static(200)
     cg_inner_iterations: int = _static(24)
@@ -201,7 +204,7 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
         # Weight updates: W_L ← s_L·W_L (capped), W_H,i ← W_H⁰·√(A⁰/A) (capped).
         wl_next = jnp.where(done, wl, jnp.minimum(wl * p.sl, wl_init * C.WL_CAP_FACTOR))
         area_safe = jnp.maximum(area, area0 / C.WH_CAP**2 + C.TINY)
-        wh_new = jnp.minimum(p.wh0 * jnp.sqrt(jnp.where(vmask, area0, 1.0) / area_safe), C.WH_CAP)
+        wh_new = jnp.minimum(p.wh0 * (jnp.where(vmask, area0, 1.0) / area_safe) ** p.wh_exponent, C.WH_CAP)
         wh_next = jnp.where(done, wh, jnp.where(vmask, wh_new, p.wh0))
         done = done | stop_now
         out = History(active, jnp.where(active, ratio, jnp.nan * 0), jnp.where(active, vratio, 0.0),

@@ -231,7 +231,7 @@ def check_valid(c: Collapse, contracted: np.ndarray):
     # Every node keeps at least its surviving vertex, and sits where that vertex sits.
     assert np.all(np.bincount(c.node_of_vertex, minlength=k) >= 1)
     survivor = np.full(k, -1)
-    hit = np.all(contracted[np.arange(n)] == c.nodes[c.node_of_vertex], axis=1)
+    hit = np.all(contracted == c.nodes[c.node_of_vertex], axis=1)
     survivor[c.node_of_vertex[hit]] = np.flatnonzero(hit)
     assert np.all(survivor >= 0)
     # Unique, ordered, loop-free edges between existing nodes.
@@ -267,7 +267,7 @@ def test_no_faces_and_degenerate_faces_are_edges():
 
 
 def test_pure_edges_are_kept_and_relabelled():
-    # A fan of thin triangles along x plus a dangling edge at its end: a path in the end.
+    # A thin strip of triangles along x plus a dangling edge at its end: a path in the end.
     x = np.linspace(0, 1, 6)
     v = np.concatenate([np.stack([x, 0 * x, 0 * x], 1), np.stack([x, 0 * x + 0.01, 0 * x], 1)])
     v = np.vstack([v, [[2.0, 0, 0]]])
@@ -459,7 +459,7 @@ def test_rounds_grow_slowly_and_large_mesh_is_fast():
         s = graph_summary(c)
         assert s["cycle_rank"] == 1 and s["components"] == 1
         rounds[nu * nv] = c.rounds
-    assert rounds[100_000] <= 3 * rounds[1_000]  # 100× the vertices, at most 3× the rounds
+    assert rounds[100_000] <= 3 * rounds[1_000]  # 100× the vertices, at most 3× the rounds (6, 15)
     assert elapsed < 60.0  # about 1 s on one core; generous for slow shared machines
 
 
