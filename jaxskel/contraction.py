@@ -287,7 +287,15 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
                                   jnp.bool_(closed), p)
     xs = xs[:n]
     result = ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
-    if not isinstance(reason, jax.core.Tracer) and REASONS[int(reason)] in ("stalled", "unstable",
+    sv = np.linalg.svd(graph.positions - graph.positions.mean(axis=0), compute_uv=False)
+    if sv[-1] <= 1e-6 * sv[0]:
+        warnings.warn(
+            "jaxskel.contract: the input is flat (all vertices lie in one plane), so it has no "
+            "volume to contract; it shrinks within its plane instead, and the result is a "
+            "curve inside the sheet rather than a curve skeleton of a solid.",
+            ContractionWarning, stacklevel=2)
+    elif not any(isinstance(a, jax.core.Tracer) for a in (reason, hist.area_ratio, xs)) and \
+            REASONS[int(reason)] in ("stalled", "unstable",
                                                                               "max_iterations"):
         ratio = np.asarray(hist.area_ratio)[np.asarray(hist.active)]
         last = float(ratio[-1]) if len(ratio) else 1.0

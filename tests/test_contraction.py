@@ -1,0 +1,129 @@
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import trimesh
+
+import jaxskel
+from jaxskel import ContractionParams, ContractionWarning
+from jaxskel.contraction import REASONS, size_bucket
+
+from .conftest import figure
+
+
+@pytest.fixture(scope="module")
+def cylinder():
+    f = figure("cylinder", 30)
+    g = jaxskel.load((f.vertices, f.faces))
+    return f, g, jaxskel.contract(g)
+
+
+def test_cylinder_contracts_onto_its_axis(cylinder):
+    f, g, r = cylinder
+    x = np.asarray(r.positions)
+    assert np.isfinite(x).all()
+    axis = f.axes[0]
+    a, b = axis[0], axis[-1]
+    t = (b - a) / np.linalg.norm(b - a)
+    radial = np.linalg.norm((x - a) - ((x - a) @ t)[:, None] * t, axis=1)
+    radius = float(f.axis_radii[0][0])
+    assert np.median(radial) < 0.1 * radius and radial.max() < 0.35 * radius
+    # It contracts across, not along: the contracted set still spans most of the length.
+    along = (x - a) @ t
+    assert np.ptp(along) > 0.7 * np.linalg.norm(b - a)
+
+
+def test_diagnostics_are_reported(cylinder):
+    _, _, r = cylinder
+    it = int(r.iterations)
+    assert 1 <= it <= 8
+    assert r.reason_name in REASONS[1:]
+    h = r.history
+    active = np.asarray(h.active)
+    assert active.sum() >= it and np.all(np.asarray(h.cg_iterations)[active] > 0)
+    ratios = np.asarray(h.area_ratio)[active]
+    assert ratios[-1] < 0.1 and np.all(np.isfinite(ratios))
+
+
+def test_torus_contracts_to_a_loop_near_its_core():
+    f = figure("torus", 20)
+    r = jaxskel.contract(jaxskel.load((f.vertices, f.faces)))
+    x = np.asarray(r.positions)
+    rho = np.linalg.norm(x[:, [0, 1]], axis=1)
+    # Shrinks across the tube (radius 0.3) far more than along the core circle (radius 1).
+    assert np.ptp(x[:, 2]) < 0.2 and np.median(rho) > 0.6
+    assert np.percentile(np.abs(rho - np.median(rho)), 90) < 0.1
+
+
+def test_units_rigid_motion_and_padding_do_not_change_the_result(cylinder, rng):
+    f, g, r = cylinder
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    moved = (f.vertices @ q.T) * 1000.0 + 12345.0
+    r2 = jaxskel.contract(jaxskel.load((moved, f.faces)))
+    x1 = np.asarray(r.positions) @ q.T * 1000.0 + 12345.0
+    np.testing.assert_allclose(np.asarray(r2.positions), x1, atol=1e-5 * 1000)
+    r3 = jaxskel.contract(g, pad=False)
+    np.testing.assert_allclose(np.asarray(r3.positions), np.asarray(r.positions), atol=1e-8)
+
+
+def test_jit_and_no_jit_agree():
+    m = trimesh.creation.icosphere(subdivisions=1)
+    g = jaxskel.load(m)
+    p = ContractionParams(max_iterations=2, cg_max_iterations=30)
+    with pytest.warns(ContractionWarning, match="did not collapse"):
+        a = jaxskel.contract(g, p)
+        b = jaxskel.contract(g, p, jit=False)
+    np.testing.assert_allclose(np.asarray(a.positions), np.asarray(b.positions), atol=1e-10)
+    assert int(a.iterations) == int(b.iterations)
+
+
+def test_flat_open_sheet_warns_and_stays_finite():
+    n = 12
+    u, v = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+    verts = np.stack([u.ravel(), v.ravel(), np.zeros(n * n)], 1)
+    idx = np.arange(n * n).reshape(n, n)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    g = jaxskel.load((verts, faces))
+    with pytest.warns(ContractionWarning, match="flat"):
+        r = jaxskel.contract(g)
+    assert np.isfinite(np.asarray(r.positions)).all()
+
+
+def test_gradient_with_respect_to_parameters_is_finite():
+    m = trimesh.creation.icosphere(subdivisions=1)
+    g = jaxskel.load(m)
+    p = ContractionParams(max_iterations=2, cg_max_iterations=50)
+
+    def loss(wl0):
+        r = jaxskel.contract(g, p.replace(wl0=wl0))
+        return jnp.sum(r.normalised ** 2)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ContractionWarning)
+        val, grad = jax.value_and_grad(loss)(0.1)
+        eps = 1e-5
+        fd = (loss(0.1 + eps) - loss(0.1 - eps)) / (2 * eps)
+    assert np.isfinite(float(grad)) and float(grad) < 0  # more contraction weight, smaller shape
+    np.testing.assert_allclose(float(grad), float(fd), rtol=1e-3)
+
+
+def test_size_buckets():
+    assert size_bucket(10) == 256
+    for n in (300, 1000, 1793, 5000, 123457):
+        b = size_bucket(n)
+        assert n <= b < 1.25 * n
+    assert size_bucket(1792) == 1792
+
+
+def test_params_validation():
+    with pytest.raises(ValueError, match="wl0"):
+        ContractionParams(wl0=-1.0)
+    with pytest.raises(ValueError, match="max_iterations"):
+        ContractionParams(max_iterations=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        leaves = jax.tree_util.tree_leaves(ContractionParams())
+    assert len(leaves) == 4  # wl0, wh0, sl, wh_exponent are the differentiable leaves
