@@ -47,7 +47,9 @@ class ContractionParams:
     sl : float
         Growth factor of ``W_L`` per iteration (Au: 2).
     wh_exponent : float
-        ``W_H,i = W_H⁰ (A⁰ᵢ/Aᵢ)^wh_exponent`` (Au: 1/2).
+        ``W_H,i = W_H⁰ (A⁰ᵢ/Aᵢ)^wh_exponent``. Au et al. use 1/2; with 1 the attraction grows
+        as fast as a cross-section collapses, which stops the global shrinking (a torus loop or a
+        long limb getting shorter) that 1/2 lets through once W_L is large.
     max_iterations : int
         Upper bound on outer iterations (static: the scan length).
     volume_ratio : float
@@ -57,6 +59,9 @@ class ContractionParams:
     sheet_area_ratio : float
         The volume criterion counts only once the area ratio is below this too: a shape can lose
         its volume by flattening into a sheet (a torus into an annulus) before it becomes a curve.
+    stall_ratio : float
+        Stop (reason "stalled") when, from the fourth iteration on, the area ratio is above this
+        multiple of the previous one.
     cg_tol, cg_max_iterations : float, int
         Relative residual and iteration cap of each CG solve.
     cg_inner_iterations : int
@@ -65,12 +70,13 @@ class ContractionParams:
 
     wl0: float = 0.1
     wh0: float = 1.0
-    sl: float = 3.0
-    wh_exponent: float = 0.5
+    sl: float = 2.0
+    wh_exponent: float = 1.0
     max_iterations: int = _static(8)
     volume_ratio: float = _static(1e-5)
     area_ratio: float = _static(2e-3)
     sheet_area_ratio: float = _static(1.0)
+    stall_ratio: float = _static(1.0)
     cg_tol: float = _static(1e-6)
     cg_max_iterations: int = _static(200)
     cg_inner_iterations: int = _static(24)
@@ -92,8 +98,9 @@ class ContractionParams:
                 getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
-_LEAVES = tuple(f.name for f in dataclasses.fields(ContractionParams) if not f.metadata.get("static"))
-_STATICS = tuple(f.name for f in dataclasses.fields(ContractionParams) if f.metadata.get("static"))
+_FIELDS = dataclasses.fields(ContractionParams)
+_LEAVES = tuple(f.name for f in _FIELDS if not f.metadata.get("static"))
+_STATICS = tuple(f.name for f in _FIELDS if f.metadata.get("static"))
 
 jax.tree_util.register_dataclass(ContractionParams, data_fields=list(_LEAVES),
                                  meta_fields=list(_STATICS))
@@ -194,8 +201,9 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
         unstable = ~finite | grew
         x_next = jnp.where(done | unstable, x, x_new)
         new_reason = jnp.select(
-            [unstable, (vratio < p.volume_ratio) & (ratio < p.sheet_area_ratio), ratio < p.area_ratio,
-             ratio > prev_ratio],
+            [unstable, (vratio < p.volume_ratio) & (ratio < p.sheet_area_ratio),
+             ratio < p.area_ratio,
+             (ratio > p.stall_ratio * prev_ratio) & (it >= 3)],
             [4, 1, 2, 5], 0)
         stop_now = ~done & (new_reason > 0)
         reason = jnp.where(stop_now, new_reason, reason)
@@ -204,12 +212,14 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
         # Weight updates: W_L ← s_L·W_L (capped), W_H,i ← W_H⁰·√(A⁰/A) (capped).
         wl_next = jnp.where(done, wl, jnp.minimum(wl * p.sl, wl_init * C.WL_CAP_FACTOR))
         area_safe = jnp.maximum(area, area0 / C.WH_CAP**2 + C.TINY)
-        wh_new = jnp.minimum(p.wh0 * (jnp.where(vmask, area0, 1.0) / area_safe) ** p.wh_exponent, C.WH_CAP)
+        growth = (jnp.where(vmask, area0, 1.0) / area_safe) ** p.wh_exponent
+        wh_new = jnp.minimum(p.wh0 * growth, C.WH_CAP)
         wh_next = jnp.where(done, wh, jnp.where(vmask, wh_new, p.wh0))
         done = done | stop_now
         out = History(active, jnp.where(active, ratio, jnp.nan * 0), jnp.where(active, vratio, 0.0),
                       jnp.where(active, info.iterations, 0), jnp.where(active, info.residual, 0.0))
-        return (x_next, wl_next, wh_next, done, reason, it, jnp.where(active, ratio, prev_ratio)), out
+        prev = jnp.where(active, ratio, prev_ratio)
+        return (x_next, wl_next, wh_next, done, reason, it, prev), out
 
     carry0 = (x0, wl, wh, jnp.bool_(False), jnp.int32(0), jnp.int32(0), jnp.asarray(1.0, x0.dtype))
     (x, _, _, _, reason, it, _), hist = jax.lax.scan(body, carry0, None, length=p.max_iterations)

@@ -30,8 +30,9 @@ class _Graph:
     def merge(self, keep: int, gone: int, weight_keep: float, weight_gone: float) -> None:
         wsum = weight_keep + weight_gone
         if wsum > 0:
-            self.nodes[keep] = (weight_keep * self.nodes[keep] + weight_gone * self.nodes[gone]) / wsum
-            self.radii[keep] = (weight_keep * self.radii[keep] + weight_gone * self.radii[gone]) / wsum
+            a, b = weight_keep / wsum, weight_gone / wsum
+            self.nodes[keep] = a * self.nodes[keep] + b * self.nodes[gone]
+            self.radii[keep] = a * self.radii[keep] + b * self.radii[gone]
         for nb in self.adj[gone]:
             self.adj[nb].discard(gone)
             if nb != keep:

@@ -26,8 +26,8 @@ def _from_trimesh(obj, where: str) -> tuple[np.ndarray, np.ndarray]:
         obj = trimesh.util.concatenate(geoms)
     if isinstance(obj, trimesh.PointCloud):
         raise InputError(
-            f"{where}: this is a point cloud with no faces. Point clouds need the point path, which "
-            "takes a mesh or a cloud of at least a few hundred points; pass a mesh here."
+            f"{where}: this is a point cloud with no faces; contraction here needs a triangle "
+            "mesh. Reconstruct a surface from the points first."
         )
     if not isinstance(obj, trimesh.Trimesh):
         raise InputError(f"{where}: cannot read a {type(obj).__name__} as a triangle mesh.")

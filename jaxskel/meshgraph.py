@@ -149,7 +149,8 @@ def _bridges(v: np.ndarray, faces: np.ndarray, keys: np.ndarray) -> tuple[np.nda
         return np.zeros((0, 2), np.int64), 1
     length = np.linalg.norm(v[keys[:, 0]] - v[keys[:, 1]], axis=1)
     deg = np.bincount(keys.ravel(), minlength=n)
-    local = np.bincount(keys.ravel(), weights=np.repeat(length, 2), minlength=n) / np.maximum(deg, 1)
+    total = np.bincount(keys.ravel(), weights=np.repeat(length, 2), minlength=n)
+    local = total / np.maximum(deg, 1)
     radius = C.BRIDGE_GAP_RELATIVE * local.max()
     pairs = cKDTree(v).query_pairs(radius, output_type="ndarray")
     if len(pairs) == 0:
@@ -159,10 +160,8 @@ def _bridges(v: np.ndarray, faces: np.ndarray, keys: np.ndarray) -> tuple[np.nda
     ok = (label[i] != label[j]) & (gap < C.BRIDGE_GAP_RELATIVE * 0.5 * (local[i] + local[j]))
     pairs = np.sort(pairs[ok], axis=1)
     pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
-    adj2 = sp.coo_matrix(
-        (np.ones(len(keys) + len(pairs)), (np.r_[keys[:, 0], pairs[:, 0]], np.r_[keys[:, 1], pairs[:, 1]])),
-        shape=(n, n),
-    )
+    both = np.concatenate([keys, pairs])
+    adj2 = sp.coo_matrix((np.ones(len(both)), (both[:, 0], both[:, 1])), shape=(n, n))
     return pairs.astype(np.int64), int(connected_components(adj2, directed=False)[0])
 
 

@@ -32,6 +32,18 @@ of magnitude less than collapses along it, so the tiny meridian loops of a tube 
 loops around a handle stay. The shape cost of a collapse depends only on its own two vertices,
 so taking non-interacting collapses together does not change it; only the sampling term sees
 neighbours move.
+
+Contraction-aware link condition. The cost alone cannot tell the cross-section of a contracted
+tube from a hole in a contracted *sheet* (a thick plate contracts to a flat sheet, not to
+curves): both end as short non-face 3-cycles. Given the positions before contraction
+(``collapse(..., original=...)``), a collapse may kill a non-face 3-cycle only when the cycle was
+shrunk by the contraction, i.e. its perimeter in contracted positions is below ``LOOP_RATIO``
+times its perimeter in original positions (each surviving vertex keeps its own positions). The
+meridians of a contracted tube have a ratio about the contraction factor; a hole in a sheet keeps
+a ratio near 1, so its loop survives. A forbidden collapse is not proposed; the vertex proposes
+its cheapest allowed one, or none. Should a round have no allowed collapse while triangles are
+left, that round is run without the condition (the cheapest collapses go, as without
+``original``), so collapsing always ends with no triangle.
 """
 
 from __future__ import annotations
@@ -52,6 +64,11 @@ ZERO_EDGE_RELATIVE = 1e-12
 #: proposals that are cheaper than every undecided proposal sharing a vertex with them; on the
 #: test meshes the set stops growing after 3-4 passes.
 MAX_PASSES = 8
+#: Contraction-aware link condition: a collapse may kill a non-face 3-cycle only if the cycle's
+#: contracted perimeter is at most this fraction of its original perimeter. Contracted tube
+#: meridians measure about the contraction factor (0.01-0.1 after Au's iterations), holes in a
+#: contracted sheet close to 1; 0.25 sits between with a margin either side.
+LOOP_RATIO = 0.25
 
 _NONE = np.iinfo(np.int64).max
 # Keys pack up to four indices below 2⁶³ (pairs of collapses times 16 in _select).
@@ -89,6 +106,7 @@ def collapse(
     *,
     shape_weight: float = 1.0,
     sampling_weight: float = 0.1,
+    original: np.ndarray | None = None,
 ) -> Collapse:
     """Collapse a contracted triangle mesh into a curve skeleton (Au et al. 2008 §4.1).
 
@@ -125,6 +143,12 @@ def collapse(
         ``w_a``, weight of the shape cost (Au et al.: 1.0).
     sampling_weight : float, optional
         ``w_b``, weight of the sampling cost (Au et al.: 0.1).
+    original : (n, 3) float, optional
+        Vertex positions before contraction, same indexing and units as ``contracted``. When
+        given, a collapse may kill a 3-cycle that is not a face only if the contraction shrank
+        that cycle's perimeter below ``LOOP_RATIO`` times its original perimeter (see the module
+        docstring): the holes of a mesh that contracted to a sheet survive as skeleton loops.
+        Without it, which 3-cycles die is left to the cost (Au et al.).
 
     Returns
     -------
@@ -149,7 +173,14 @@ def collapse(
     (array([[0, 1]]), array([0., 3.]), array([0, 1, 1, 1]))
     """
     pos, tri = _validate(contracted, faces, shape_weight, sampling_weight)
-    surgery = _Surgery(pos, tri, (float(shape_weight), float(sampling_weight)))
+    if original is not None:
+        original = np.asarray(original, dtype=np.float64)
+        if original.shape != pos.shape or not np.all(np.isfinite(original)):
+            raise InputError(
+                f"collapse(original=...) must be finite with the shape of contracted {pos.shape}, "
+                f"got {original.shape}; pass the positions before contraction, same indexing."
+            )
+    surgery = _Surgery(pos, tri, (float(shape_weight), float(sampling_weight)), original)
     while surgery.faces.shape[1]:
         surgery.step()
     return surgery.result()
@@ -238,12 +269,20 @@ class _Surgery:
     ``a·m + b`` (a < b) of their edges; ``pure`` the sorted keys of the edges in no triangle;
     ``xyz`` (3, m) positions in units of the input's mean edge length; ``quadric`` (10, m);
     ``ids`` (m,) the input index of each working vertex; ``parent`` (n,) the input vertex each
-    input vertex was merged into (itself if none).
+    input vertex was merged into (itself if none); ``original`` (n, 3) the positions before
+    contraction, or None.
     """
 
-    def __init__(self, pos: np.ndarray, tri: np.ndarray, weights: tuple[float, float]):
+    def __init__(
+        self,
+        pos: np.ndarray,
+        tri: np.ndarray,
+        weights: tuple[float, float],
+        original: np.ndarray | None = None,
+    ):
         n = pos.shape[0]
         self.pos, self.weights, self.rounds, self.m = pos, weights, 0, n
+        self.original = original
         self.ids = np.arange(n, dtype=np.int64)
         self.parent = np.arange(n, dtype=np.int64)
         # Faces are kept as three sorted index rows (lo, mid, hi) so that row operations are
@@ -272,7 +311,15 @@ class _Surgery:
     def step(self) -> tuple[np.ndarray, np.ndarray]:
         """Run one round; return its collapses (sources, targets) in the old working indices."""
         self.rounds += 1
-        src, dst = _select(self.xyz, self.quadric, self.face_keys, self.pure, self.m, self.weights)
+        allowed = None
+        if self.original is not None:
+            allowed = _allowed(
+                self.pos[self.ids], self.original[self.ids], self.faces, self.face_keys,
+                self.pure, self.m,
+            )
+        src, dst = _select(
+            self.xyz, self.quadric, self.face_keys, self.pure, self.m, self.weights, allowed
+        )
         self.parent[self.ids[src]] = self.ids[dst]
         _merge_quadrics(self.quadric, src, dst, self.xyz[:, dst] - self.xyz[:, src])
         self.faces, self.face_keys, self.pure, self.m = _apply(
@@ -458,11 +505,79 @@ def _pack(cost: np.ndarray, index: np.ndarray) -> np.ndarray:
 # --- one round -------------------------------------------------------------------------------
 
 
-def _proposals(xyz, quadric, fa, fb, ea, eb, m, weights):
+def _three_cycles(keys: np.ndarray, m: int) -> np.ndarray:
+    """Every 3-cycle of the graph with the sorted unique edge keys ``a·m + b``: (3, T) int64.
+
+    Each edge is directed from the endpoint of lower (degree, index) to the higher one; a cycle
+    is found once, from its lowest vertex u, as a pair (v, w) of u's out-neighbours joined by an
+    edge. The out-degree is then at most √(2E), so this takes O(E√E) in the worst case and
+    about 6E on a mesh.
+    """
+    a, b = keys // m, keys % m
+    deg = np.bincount(a, minlength=m) + np.bincount(b, minlength=m)
+    rank = np.empty(m, dtype=np.int64)
+    rank[np.lexsort((np.arange(m), deg))] = np.arange(m)
+    flip = rank[a] > rank[b]
+    u, v = np.where(flip, b, a), np.where(flip, a, b)
+    order = np.argsort(u, kind="stable")
+    u, v = u[order], v[order]
+    start = np.searchsorted(u, np.arange(m))
+    local = np.arange(u.size) - start[u]  # position of each out-edge in its vertex's list
+    later = np.bincount(u, minlength=m)[u] - 1 - local  # out-edges after it
+    first = np.repeat(np.arange(u.size), later)
+    second = first + 1 + np.arange(first.size) - np.repeat(np.cumsum(later) - later, later)
+    p, q = v[first], v[second]
+    want = np.minimum(p, q) * m + np.maximum(p, q)
+    if keys.size == 0 or want.size == 0:
+        return np.zeros((3, 0), dtype=np.int64)
+    at = np.minimum(np.searchsorted(keys, want), keys.size - 1)
+    hit = keys[at] == want
+    return np.stack([u[first[hit]], p[hit], q[hit]])
+
+
+def _perimeter(x: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Perimeters of the (3, T) vertex triples c at the (m, 3) positions x."""
+    a, b, d = x[c[0]], x[c[1]], x[c[2]]
+    return (
+        np.linalg.norm(a - b, axis=1) + np.linalg.norm(b - d, axis=1) + np.linalg.norm(d - a, axis=1)
+    )
+
+
+def _allowed(pos, original, faces, fkeys, pure, m):
+    """Contraction-aware link condition: (len(fkeys),) bool, True where collapsing is allowed.
+
+    Collapsing the edge (i, j), either way, kills every 3-cycle (i, j, k) that is not a face.
+    The edge is forbidden if one of those cycles has a contracted perimeter above
+    ``LOOP_RATIO`` times its original one (``pos`` and ``original`` are (m, 3), by working
+    index).
+    """
+    keys = np.sort(np.concatenate([fkeys, pure]))
+    cycles = _sorted_faces(_three_cycles(keys, m))
+    # Triangles are compared by (index of their edge (lo, mid), hi): below 3m·m < 2⁶³.
+    def tkey(t):
+        return np.searchsorted(keys, t[0] * m + t[1]) * m + t[2]
+
+    face = np.sort(tkey(faces))
+    want = tkey(cycles)
+    at = np.minimum(np.searchsorted(face, want), max(face.size - 1, 0))
+    loop = face[at] != want if face.size else np.ones(want.size, dtype=bool)
+    cycles = cycles[:, loop]
+    big = _perimeter(pos, cycles) > LOOP_RATIO * _perimeter(original, cycles)
+    c = cycles[:, big]
+    banned = _unique_sorted(np.concatenate([c[0] * m + c[1], c[1] * m + c[2], c[0] * m + c[2]]))
+    allowed = np.ones(fkeys.size, dtype=bool)
+    if banned.size and fkeys.size:
+        at = np.minimum(np.searchsorted(fkeys, banned), fkeys.size - 1)
+        allowed[at[fkeys[at] == banned]] = False
+    return allowed
+
+
+def _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, allowed=None):
     """Cheapest collapse of every vertex of a triangle: (m,) packed keys, ``_NONE`` elsewhere.
 
     The key packs the cost above the target index, so that the minimum over a vertex's
-    half-edges names its cheapest target, ties going to the lower index.
+    half-edges names its cheapest target, ties going to the lower index. ``allowed`` (nf,)
+    bool, if given, masks out the face edges that may not be collapsed either way.
     """
     w_shape, w_sampling = weights
     # Σ_k ‖v_i − v_k‖ over all current neighbours (F_b).
@@ -483,11 +598,15 @@ def _proposals(xyz, quadric, fa, fb, ea, eb, m, weights):
         shape = quadric[9][i] + quadric[9][j] + sign * lin
         for r in range(6):
             shape += quadric[r][i] * dd[r]
-        np.minimum.at(best, i, _pack(w_shape * shape + sampling * ring[i], j))
+        key = _pack(w_shape * shape + sampling * ring[i], j)
+        if allowed is None:
+            np.minimum.at(best, i, key)
+        else:
+            np.minimum.at(best, i[allowed], key[allowed])
     return best
 
 
-def _select(xyz, quadric, fkeys, pure, m, weights):
+def _select(xyz, quadric, fkeys, pure, m, weights, allowed=None):
     """One round's collapses: (sources, targets) in working indices.
 
     Every vertex of a triangle proposes its cheapest collapse over the edges of its triangles.
@@ -498,11 +617,17 @@ def _select(xyz, quadric, fkeys, pure, m, weights):
     ``MAX_PASSES`` and whatever is undecided waits for the next round). Then, of every two
     accepted collapses that are the opposite sides of a chordless 4-cycle, the dearer one is
     dropped (see the module docstring for why).
+
+    ``allowed`` (len(fkeys),) bool, if given, restricts the proposals to the allowed face edges
+    (the contraction-aware link condition). If it leaves no proposal at all, the round is run
+    without it, so that every round collapses something while a triangle is left.
     """
     fa, fb = fkeys // m, fkeys % m
     ea = np.concatenate([fa, pure // m])
     eb = np.concatenate([fb, pure % m])
-    best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights)
+    best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, allowed)
+    if allowed is not None and fkeys.size and np.all(best == _NONE):
+        best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights)
 
     und = np.flatnonzero(best != _NONE)
     target = best[und] & _LOW32

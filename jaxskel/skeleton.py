@@ -372,7 +372,8 @@ class Skeleton:
                 diagnostics=d.get("diagnostics", {}),
             )
         except (KeyError, ValueError, TypeError) as exc:
-            raise InputError(f"jaxskel.Skeleton.load: not a jaxskel skeleton JSON ({exc}).") from exc
+            raise InputError(
+                f"jaxskel.Skeleton.load: not a jaxskel skeleton JSON ({exc}).") from exc
 
     def save(self, path) -> Path:
         """Save by extension: ``.json`` (everything) or ``.obj`` (``v``/``l`` polyline, plus ``f``

@@ -24,7 +24,7 @@ def data_file(rel: str) -> Path:
     return path
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def figure(name: str, resolution: int | None = None):
     from jaxskel import shapes
 
@@ -34,7 +34,7 @@ def figure(name: str, resolution: int | None = None):
     return builder() if resolution is None else builder(resolution=resolution)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def skeleton_of(name: str, resolution: int | None = None):
     f = figure(name, resolution)
     return jaxskel.skeletonize((f.vertices, f.faces))

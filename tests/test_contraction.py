@@ -84,7 +84,8 @@ def test_flat_open_sheet_warns_and_stays_finite():
     u, v = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
     verts = np.stack([u.ravel(), v.ravel(), np.zeros(n * n)], 1)
     idx = np.arange(n * n).reshape(n, n)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
     faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
     g = jaxskel.load((verts, faces))
     with pytest.warns(ContractionWarning, match="flat"):

@@ -45,8 +45,8 @@ def test_root_hierarchy_and_vertex_coordinates():
     for k in range(1, 10):
         for a in range(6):
             t = a * np.pi / 3
-            off = np.array([0, np.cos(t), np.sin(t)]) if k <= 3 else (
-                np.array([np.cos(t), 0, np.sin(t)]) if k <= 6 else np.array([np.cos(t), np.sin(t), 0]))
+            ring = [[0, np.cos(t), np.sin(t)], [np.cos(t), 0, np.sin(t)], [np.cos(t), np.sin(t), 0]]
+            off = np.array(ring[(k - 1) // 3])
             pts.append(nodes[k] + 0.1 * off)
             vn.append(k)
     pts = np.array(pts)

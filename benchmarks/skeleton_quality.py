@@ -1,0 +1,176 @@
+"""Skeleton quality and wall time of jaxskel, CGAL's mean-curvature-flow skeleton and skeletor,
+side by side on the same meshes, in one run.
+
+Meshes: every closed manifold mesh of ``../shared/data`` (up to ``--max-vertices``) and the
+generated figures of :mod:`jaxskel.shapes`, whose limb counts and genus are known. Figures, per
+REFERENCE.md: cycle rank against genus, leaves against limbs, inside fraction, median
+centredness asymmetry, every vertex mapped, no NaN.
+
+    python benchmarks/skeleton_quality.py [--no-skeletor] [--max-vertices 15000] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import peers  # noqa: E402
+
+import jaxskel  # noqa: E402
+from jaxskel import quality  # noqa: E402
+
+DATA = HERE.parent.parent / "shared" / "data"
+
+
+def closed_meshes(max_vertices: int):
+    """(label, vertices, faces, genus) for every closed manifold mesh of the shared data."""
+    if not DATA.is_dir():
+        return []
+    out = []
+    seen_sizes = set()
+    for path in sorted(DATA.rglob("*")):
+        if path.suffix.lower() not in (".off", ".obj", ".ply", ".stl", ".mesh"):
+            continue
+        if "skel" in path.name:
+            continue
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                g = jaxskel.load(path)
+        except Exception:  # unreadable or faceless files are not part of this table
+            continue
+        if (not g.report.get("closed") or g.report["components"] != 1 or g.n > max_vertices
+                or not quality.is_closed_manifold(g.faces)):
+            continue
+        # Pose sets repeat one connectivity: keep one pose of each.
+        key = (g.n, len(g.faces))
+        if key in seen_sizes:
+            continue
+        seen_sizes.add(key)
+        genus = quality.genus(g.faces, g.n)
+        out.append((str(path.relative_to(DATA)), g.vertices, g.faces, genus, None))
+    return out
+
+
+def figures():
+    return [(f"shapes.{f.name}", f.vertices, f.faces, f.genus, f.limbs)
+            for f in jaxskel.shapes.figures()]
+
+
+def run_jaxskel(vertices, faces):
+    t = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = jaxskel.skeletonize((vertices, faces))
+    return {"nodes": s.nodes, "edges": s.edges, "vertex_node": s.vertex_node,
+            "seconds": time.perf_counter() - t,
+            "iterations": s.diagnostics["contraction_iterations"],
+            "cg": int(np.sum(s.diagnostics["cg_iterations"]))}
+
+
+def score(vertices, faces, result) -> dict:
+    row = quality.summarize(vertices, faces, result["nodes"], result["edges"])
+    vn = np.asarray(result["vertex_node"])
+    row["mapped"] = float(np.mean(vn >= 0))
+    row["finite"] = bool(np.isfinite(result["nodes"]).all())
+    row["seconds"] = result["seconds"]
+    for key in ("iterations", "cg"):
+        if key in result:
+            row[key] = result[key]
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--no-skeletor", action="store_true")
+    ap.add_argument("--no-cgal", action="store_true")
+    ap.add_argument("--max-vertices", type=int, default=15000)
+    ap.add_argument("--only", default="", help="comma-separated substrings of mesh labels")
+    ap.add_argument("--json", help="write all rows to this file")
+    args = ap.parse_args(argv)
+
+    cases = closed_meshes(args.max_vertices) + figures()
+    if args.only:
+        keys = args.only.split(",")
+        cases = [c for c in cases if any(k in c[0] for k in keys)]
+    runners = [("jaxskel", run_jaxskel)]
+    if not args.no_cgal:
+        runners.append(("cgal", peers.run_cgal))
+    if not args.no_skeletor:
+        runners.append(("skeletor", peers.run_skeletor))
+
+    print(f"# machine: {platform.processor() or platform.machine()}, {platform.system()}, "
+          f"python {platform.python_version()}", flush=True)
+    rows = []
+    header = ("| mesh | V | genus | limbs | peer | time s | cycle rank | leaves | inside | "
+              "centredness | mapped |")
+    print(header)
+    print("|---" * (header.count("|") - 1) + "|")
+    for label, v, f, genus, limbs in cases:
+        for name, runner in runners:
+            try:
+                res = runner(v, f)
+            except Exception as exc:  # a peer failing on an input is a result too
+                res = peers.Unavailable(f"{type(exc).__name__}: {exc}")
+            if not res:
+                rows.append({"mesh": label, "peer": name, "skipped": res.reason})
+                print(f"| {label} | {len(v)} | {genus} | {limbs if limbs is not None else ''} | "
+                      f"{name} | – | skipped: {res.reason[:40]} | | | | |", flush=True)
+                continue
+            row = {"mesh": label, "peer": name, "vertices": len(v), "genus": genus,
+                   "limbs": limbs, **score(v, f, res)}
+            rows.append(row)
+            print(f"| {label} | {len(v)} | {genus} | {limbs if limbs is not None else ''} | "
+                  f"{name} | {row['seconds']:.2f} | {row['cycle_rank']} | {row['leaves']} | "
+                  f"{row['inside']:.3f} | {row['median_centredness']:.3f} | "
+                  f"{row['mapped']:.3f} |", flush=True)
+
+    print("\n## Summary")
+    for name, _ in runners:
+        rs = [r for r in rows if r["peer"] == name and "skipped" not in r]
+        if not rs:
+            continue
+        closed = [r for r in rs if r["genus"] is not None]
+        topo = sum(r["cycle_rank"] == r["genus"] for r in closed)
+        inside = sum(r["inside"] >= 0.995 for r in rs)
+        figs = [r for r in rs if r["limbs"] is not None]
+        leaves = sum(r["leaves"] == r["limbs"] for r in figs)
+        cent = np.median([r["median_centredness"] for r in rs])
+        secs = np.sum([r["seconds"] for r in rs])
+        print(f"- {name}: {len(rs)} meshes; cycle rank = genus on {topo}/{len(closed)}; "
+              f"inside ≥ 0.995 on {inside}/{len(rs)}; leaves = limbs on {leaves}/{len(figs)} "
+              f"figures; median of median centredness {cent:.3f}; all mapped "
+              f"{all(r['mapped'] == 1.0 for r in rs)}; finite {all(r['finite'] for r in rs)}; "
+              f"total {secs:.1f} s")
+    # Head to head on the meshes every peer ran.
+    names = [n for n, _ in runners]
+    by = {}
+    for r in rows:
+        if "skipped" not in r:
+            by.setdefault(r["mesh"], {})[r["peer"]] = r
+    for other in names[1:]:
+        common = [m for m, d in by.items() if "jaxskel" in d and other in d]
+        if common:
+            better = sum(by[m]["jaxskel"]["median_centredness"]
+                         <= by[m][other]["median_centredness"] for m in common)
+            ratio = np.median([by[m]["jaxskel"]["seconds"] / by[m][other]["seconds"]
+                               for m in common])
+            print(f"- jaxskel vs {other} on {len(common)} common meshes: centredness no worse "
+                  f"on {better}; median time ratio jaxskel/{other} {ratio:.2f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,109 @@
+import numpy as np
+import pytest
+
+import jaxskel
+from jaxskel import quality
+
+from .conftest import data_file, figure, skeleton_of
+
+
+@pytest.mark.parametrize("name, resolution", [("torus", 20), ("double_torus", 30)])
+def test_loops_survive(name, resolution):
+    f = figure(name, resolution)
+    s = skeleton_of(name, resolution)
+    assert s.cycle_rank == f.genus
+    assert len(s.leaves) == f.limbs == 0
+
+
+@pytest.mark.parametrize("name, resolution", [("cylinder", 30), ("y_shape", 30)])
+def test_limbs_become_leaves(name, resolution):
+    f = figure(name, resolution)
+    s = skeleton_of(name, resolution)
+    assert len(s.leaves) == f.limbs and s.cycle_rank == 0
+    assert quality.inside_fraction(f.vertices, f.faces, s.nodes, s.edges) >= 0.995
+
+
+def test_cylinder_skeleton_is_its_axis():
+    f = figure("cylinder", 30)
+    s = skeleton_of("cylinder", 30)
+    err = quality.axis_error(s.nodes, f.axes, f.axis_radii)
+    assert np.median(err) < 0.1 and err.max() < 0.5
+    assert quality.axis_coverage(s.nodes, f.axes, f.axis_radii, tol=1.0) > 0.9
+
+
+def test_every_input_vertex_is_mapped_and_nothing_is_nan():
+    f = figure("y_shape", 30)
+    s = skeleton_of("y_shape", 30)
+    n = len(f.vertices)
+    assert s.vertex_node.shape == (n,) and s.vertex_node.min() >= 0
+    assert s.vertex_node.max() < len(s.nodes)
+    assert s.vertex_segment.shape == (n,) and s.vertex_segment.min() >= 0
+    assert np.all((s.vertex_t >= 0) & (s.vertex_t <= 1))
+    for arr in (s.nodes, s.radii, s.vertex_t):
+        assert np.isfinite(arr).all()
+    assert (s.radii > 0).all()
+    # Segments cover every edge exactly once and hang from a rooted hierarchy.
+    covered = sorted(tuple(sorted(e)) for seg in s.segments for e in zip(seg[:-1], seg[1:],
+                                                                          strict=True))
+    assert covered == sorted(map(tuple, s.edges.tolist()))
+    assert s.root in s.junctions
+    assert (s.segment_parent >= -1).all() and (s.segment_parent < len(s.segments)).all()
+    assert {"load", "contract", "skeleton", "total"} <= set(s.timings)
+
+
+def test_same_input_same_output_and_invariance(rng):
+    f = figure("y_shape", 30)
+    s = skeleton_of("y_shape", 30)
+    again = jaxskel.skeletonize((f.vertices, f.faces))
+    np.testing.assert_array_equal(again.nodes, s.nodes)
+    np.testing.assert_array_equal(again.vertex_node, s.vertex_node)
+    # Units, rigid motion and vertex order.
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    q *= np.sign(np.linalg.det(q))
+    perm = rng.permutation(len(f.vertices))
+    inv = np.argsort(perm)
+    moved = (f.vertices[perm] @ q.T) * 250.0 + np.array([10.0, -3.0, 7.0])
+    s2 = jaxskel.skeletonize((moved, inv[f.faces]))
+    assert len(s2.leaves) == len(s.leaves) and s2.cycle_rank == s.cycle_rank
+    back = (s2.nodes - np.array([10.0, -3.0, 7.0])) / 250.0 @ q
+    from scipy.spatial import cKDTree
+
+    r = float(np.median(s.radii))
+    assert cKDTree(s.nodes).query(back)[0].max() < 0.5 * r
+    assert cKDTree(back).query(s.nodes)[0].max() < 0.5 * r
+    # The vertex map follows the vertices.
+    d = np.linalg.norm(back[s2.vertex_node[inv]] - s.nodes[s.vertex_node], axis=1)
+    assert np.median(d) < 0.5 * r
+
+
+def test_segment_skeleton_is_coarse_and_inside():
+    f = figure("y_shape", 30)
+    s = jaxskel.skeletonize((f.vertices, f.faces), segments=True)
+    full = skeleton_of("y_shape", 30)
+    assert len(s.nodes) < len(full.nodes) / 2
+    assert len(s.leaves) == 3 and len(s.junctions) == 1
+    assert quality.inside_fraction(f.vertices, f.faces, s.nodes, s.edges) >= 0.995
+
+
+def test_progress_goes_to_stderr(capsys):
+    f = figure("cylinder", 30)
+    jaxskel.skeletonize((f.vertices, f.faces), quiet=False)
+    err = capsys.readouterr().err
+    assert "contraction 1:" in err and "skeleton:" in err
+    jaxskel.skeletonize((f.vertices, f.faces), quiet=True)
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("rel, genus", [
+    ("meshes/tendocat/tore.off", 1),
+    ("meshes/tendocat/double-torus.off", 2),
+    ("meshes/libigl/fertility.off", 4),
+    ("meshes/libigl/decimated-knight.off", 0),
+])
+def test_real_closed_meshes_keep_their_topology(rel, genus):
+    path = data_file(rel)
+    s = jaxskel.skeletonize(path)
+    g = jaxskel.load(path)
+    assert quality.genus(g.faces, g.n) == genus
+    assert s.cycle_rank == genus
+    assert np.isfinite(s.nodes).all() and len(s.vertex_node) == len(g.input_vertices)
