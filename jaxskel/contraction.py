@@ -309,10 +309,10 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
                                                                               "max_iterations"):
         ratio = np.asarray(hist.area_ratio)[np.asarray(hist.active)]
         last = float(ratio[-1]) if len(ratio) else 1.0
-        if last > 0.05:
+        if last > 0.3:
             warnings.warn(
                 f"jaxskel.contract: the shape did not collapse (stopped: {REASONS[int(reason)]}, "
-                f"area ratio {last:.3g} after {int(it)} iterations). Open or flat inputs such as a "
-                "sheet have no volume to contract; the result is the last finite iterate.",
-                ContractionWarning, stacklevel=2)
+                f"area ratio {last:.3g} after {int(it)} iterations); the result is the last finite "
+                "iterate, partly contracted. Raise ContractionParams.max_iterations or wl0 to "
+                "contract further.", ContractionWarning, stacklevel=2)
     return result

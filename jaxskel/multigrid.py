@@ -381,9 +381,11 @@ def level_matvec(levels: Levels, lvl: int, x: jax.Array) -> jax.Array:
     return levels.diag[lvl][:, None] * x - jnp.einsum("nr,nrd->nd", wt, x[h.nbr[lvl]])
 
 
-def _chebyshev(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float):
+def _chebyshev(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float,
+               residual: bool = True):
     """Jacobi–Chebyshev smoothing from zero (Saad, *Iterative Methods*, Alg. 12.1) on
-    ``[λ/ratio, λ]``: returns ``x = q(D⁻¹A) D⁻¹ r`` and the residual ``r − A x``."""
+    ``[λ/ratio, λ]``: returns ``x = q(D⁻¹A) D⁻¹ r`` and, if ``residual``, ``r − A x`` (else
+    None; it costs one more product)."""
     hi = levels.lam[lvl]
     lo = hi / ratio
     theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
@@ -391,15 +393,15 @@ def _chebyshev(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float
     inv = levels.inv_diag[lvl][:, None]
     dx = inv * r / theta
     x = dx
-    res = r - level_matvec(levels, lvl, dx)
+    res = r
     rho = 1.0 / sigma
     for _ in range(degree - 1):
+        res = res - level_matvec(levels, lvl, dx)
         rho_new = 1.0 / (2.0 * sigma - rho)
         dx = rho_new * rho * dx + (2.0 * rho_new / delta) * inv * res
         x = x + dx
-        res = res - level_matvec(levels, lvl, dx)
         rho = rho_new
-    return x, res
+    return x, (res - level_matvec(levels, lvl, dx) if residual else None)
 
 
 def _cycle(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float, gamma: int,
@@ -418,7 +420,7 @@ def _cycle(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float, ga
         ec = jax.lax.fori_loop(1, gamma, again, ec)
     x = x + alpha * ec[h.agg[lvl]]
     res = r - level_matvec(levels, lvl, x)
-    dx, _ = _chebyshev(levels, lvl, res, degree, ratio)
+    dx, _ = _chebyshev(levels, lvl, res, degree, ratio, residual=False)
     return x + dx
 
 

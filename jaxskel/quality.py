@@ -742,7 +742,8 @@ def inside(vertices, faces, points) -> np.ndarray:
     >>> inside(s.vertices, s.faces, [[0, 0, 0.5], [0, 0, 1.5]]).tolist()
     [True, False]
     """
-    return winding_number(vertices, faces, points) > 0.5
+    # |w|: a mesh whose faces all face inwards (some files are stored that way) is still closed.
+    return np.abs(winding_number(vertices, faces, points)) > 0.5
 
 
 def ray_mesh_distance(vertices, faces, origins, directions, t_max=None) -> np.ndarray:
@@ -842,7 +843,7 @@ def inside_fraction(vertices, faces, nodes, edges, spacing: float | None = None)
     """
     v, f = _mesh("inside_fraction", vertices, faces)
     points = _skeleton_samples("inside_fraction", v, nodes, edges, spacing)[0]
-    return float(np.mean(_FaceTree(v, f).winding(points, _WINDING_BETA) > 0.5))
+    return float(np.mean(np.abs(_FaceTree(v, f).winding(points, _WINDING_BETA)) > 0.5))
 
 
 def _perpendicular_basis(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -913,7 +914,7 @@ def centredness(
         raise InputError(f"`centredness(n_pairs={n_pairs})` must be at least 1.")
     points, _, tangents, x, e = _skeleton_samples("centredness", v, nodes, edges, spacing)
     tree = _FaceTree(v, f)
-    is_in = tree.winding(points, _WINDING_BETA) > 0.5
+    is_in = np.abs(tree.winding(points, _WINDING_BETA)) > 0.5
     return _centredness(tree, x, e, points, tangents, is_in, int(n_pairs), junction_radius)
 
 
@@ -1051,7 +1052,7 @@ def reliability(vertices, faces, surface_points, targets) -> float:
         # far from the surface, tells which. (The normal of the face at the surface point is
         # not a reliable judge: at a vertex a grazing segment can be inside for one incident
         # face and outside for another.)
-        good[idx] = tree.winding(0.5 * (s[idx] + t[idx]), _WINDING_BETA) > 0.5
+        good[idx] = np.abs(tree.winding(0.5 * (s[idx] + t[idx]), _WINDING_BETA)) > 0.5
     return float(np.mean(good))
 
 
@@ -1206,7 +1207,7 @@ def summarize(vertices, faces, nodes, edges, spacing: float | None = None) -> di
     points, _, tangents, x, e = _skeleton_samples("summarize", v, nodes, edges, spacing)
     simple = _simple_edges(len(x), e, "summarize")
     tree = _FaceTree(v, f)
-    is_in = tree.winding(points, _WINDING_BETA) > 0.5
+    is_in = np.abs(tree.winding(points, _WINDING_BETA)) > 0.5
     values, valid = _centredness(tree, x, e, points, tangents, is_in, 4, 1.0)
     closed = is_closed_manifold(f)
     return {

@@ -42,8 +42,9 @@ times its perimeter in original positions (each surviving vertex keeps its own p
 meridians of a contracted tube have a ratio about the contraction factor; a hole in a sheet keeps
 a ratio near 1, so its loop survives. A forbidden collapse is not proposed; the vertex proposes
 its cheapest allowed one, or none. Should a round have no allowed collapse while triangles are
-left, that round is run without the condition (the cheapest collapses go, as without
-``original``), so collapsing always ends with no triangle.
+left (every edge kills some large loop), that round raises the threshold to the smallest worst
+ratio among the edges, so every round collapses something and collapsing always ends with no
+triangle; the loops such a round kills are lost.
 """
 
 from __future__ import annotations
@@ -311,14 +312,12 @@ class _Surgery:
     def step(self) -> tuple[np.ndarray, np.ndarray]:
         """Run one round; return its collapses (sources, targets) in the old working indices."""
         self.rounds += 1
-        allowed = None
+        ratio = None
         if self.original is not None:
-            allowed = _allowed(
-                self.pos[self.ids], self.original[self.ids], self.faces, self.face_keys,
-                self.pure, self.m,
-            )
+            at = (self.pos[self.ids], self.original[self.ids])
+            ratio = _loop_ratio(*at, self.faces, self.face_keys, self.pure, self.m)
         src, dst = _select(
-            self.xyz, self.quadric, self.face_keys, self.pure, self.m, self.weights, allowed
+            self.xyz, self.quadric, self.face_keys, self.pure, self.m, self.weights, ratio
         )
         self.parent[self.ids[src]] = self.ids[dst]
         _merge_quadrics(self.quadric, src, dst, self.xyz[:, dst] - self.xyz[:, src])
@@ -513,6 +512,8 @@ def _three_cycles(keys: np.ndarray, m: int) -> np.ndarray:
     edge. The out-degree is then at most √(2E), so this takes O(E√E) in the worst case and
     about 6E on a mesh.
     """
+    if keys.size == 0:
+        return np.zeros((3, 0), dtype=np.int64)
     a, b = keys // m, keys % m
     deg = np.bincount(a, minlength=m) + np.bincount(b, minlength=m)
     rank = np.empty(m, dtype=np.int64)
@@ -528,8 +529,6 @@ def _three_cycles(keys: np.ndarray, m: int) -> np.ndarray:
     second = first + 1 + np.arange(first.size) - np.repeat(np.cumsum(later) - later, later)
     p, q = v[first], v[second]
     want = np.minimum(p, q) * m + np.maximum(p, q)
-    if keys.size == 0 or want.size == 0:
-        return np.zeros((3, 0), dtype=np.int64)
     at = np.minimum(np.searchsorted(keys, want), keys.size - 1)
     hit = keys[at] == want
     return np.stack([u[first[hit]], p[hit], q[hit]])
@@ -538,38 +537,33 @@ def _three_cycles(keys: np.ndarray, m: int) -> np.ndarray:
 def _perimeter(x: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Perimeters of the (3, T) vertex triples c at the (m, 3) positions x."""
     a, b, d = x[c[0]], x[c[1]], x[c[2]]
-    return (
-        np.linalg.norm(a - b, axis=1) + np.linalg.norm(b - d, axis=1) + np.linalg.norm(d - a, axis=1)
-    )
+    side = [np.linalg.norm(p - q, axis=1) for p, q in ((a, b), (b, d), (d, a))]
+    return side[0] + side[1] + side[2]
 
 
-def _allowed(pos, original, faces, fkeys, pure, m):
-    """Contraction-aware link condition: (len(fkeys),) bool, True where collapsing is allowed.
+def _loop_ratio(pos, original, faces, fkeys, pure, m):
+    """Worst loop killed by collapsing each face edge: (len(fkeys),) float64.
 
     Collapsing the edge (i, j), either way, kills every 3-cycle (i, j, k) that is not a face.
-    The edge is forbidden if one of those cycles has a contracted perimeter above
-    ``LOOP_RATIO`` times its original one (``pos`` and ``original`` are (m, 3), by working
-    index).
+    The value is the largest ratio, contracted over original perimeter, of those cycles (0 if
+    there is none); ``pos`` and ``original`` are (m, 3), by working index. An original
+    perimeter of 0 gives 0 for a point and inf otherwise.
     """
     keys = np.sort(np.concatenate([fkeys, pure]))
-    cycles = _sorted_faces(_three_cycles(keys, m))
-    # Triangles are compared by (index of their edge (lo, mid), hi): below 3m·m < 2⁶³.
-    def tkey(t):
-        return np.searchsorted(keys, t[0] * m + t[1]) * m + t[2]
-
-    face = np.sort(tkey(faces))
-    want = tkey(cycles)
-    at = np.minimum(np.searchsorted(face, want), max(face.size - 1, 0))
-    loop = face[at] != want if face.size else np.ones(want.size, dtype=bool)
-    cycles = cycles[:, loop]
-    big = _perimeter(pos, cycles) > LOOP_RATIO * _perimeter(original, cycles)
-    c = cycles[:, big]
-    banned = _unique_sorted(np.concatenate([c[0] * m + c[1], c[1] * m + c[2], c[0] * m + c[2]]))
-    allowed = np.ones(fkeys.size, dtype=bool)
-    if banned.size and fkeys.size:
-        at = np.minimum(np.searchsorted(fkeys, banned), fkeys.size - 1)
-        allowed[at[fkeys[at] == banned]] = False
-    return allowed
+    c = _sorted_faces(_three_cycles(keys, m))
+    # Triangles compare by (index of their edge (lo, mid), hi): keys below 3m·m < 2⁶³.
+    face = np.sort(np.searchsorted(keys, faces[0] * m + faces[1]) * m + faces[2])
+    want = np.searchsorted(keys, c[0] * m + c[1]) * m + c[2]
+    c = c[:, np.isin(want, face, assume_unique=True, invert=True)]
+    shrunk, before = _perimeter(pos, c), _perimeter(original, c)
+    ratio = np.divide(shrunk, before, out=np.where(shrunk > 0, np.inf, 0.0), where=before > 0)
+    worst = np.zeros(fkeys.size)
+    if fkeys.size and c.size:
+        edge = np.concatenate([c[0] * m + c[1], c[1] * m + c[2], c[0] * m + c[2]])
+        at = np.minimum(np.searchsorted(fkeys, edge), fkeys.size - 1)
+        hit = fkeys[at] == edge
+        np.maximum.at(worst, at[hit], np.tile(ratio, 3)[hit])
+    return worst
 
 
 def _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, allowed=None):
@@ -606,7 +600,7 @@ def _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, allowed=None):
     return best
 
 
-def _select(xyz, quadric, fkeys, pure, m, weights, allowed=None):
+def _select(xyz, quadric, fkeys, pure, m, weights, ratio=None):
     """One round's collapses: (sources, targets) in working indices.
 
     Every vertex of a triangle proposes its cheapest collapse over the edges of its triangles.
@@ -618,16 +612,18 @@ def _select(xyz, quadric, fkeys, pure, m, weights, allowed=None):
     accepted collapses that are the opposite sides of a chordless 4-cycle, the dearer one is
     dropped (see the module docstring for why).
 
-    ``allowed`` (len(fkeys),) bool, if given, restricts the proposals to the allowed face edges
-    (the contraction-aware link condition). If it leaves no proposal at all, the round is run
-    without it, so that every round collapses something while a triangle is left.
+    ``ratio`` (len(fkeys),) float, if given, is the worst loop ratio of each face edge (see
+    :func:`_loop_ratio`); only edges with ``ratio ≤ LOOP_RATIO`` are proposed (the
+    contraction-aware link condition). If that leaves no proposal, the threshold is raised to
+    the smallest ratio present, so that the round still collapses something.
     """
     fa, fb = fkeys // m, fkeys % m
     ea = np.concatenate([fa, pure // m])
     eb = np.concatenate([fb, pure % m])
+    allowed = None if ratio is None else ratio <= LOOP_RATIO
     best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, allowed)
-    if allowed is not None and fkeys.size and np.all(best == _NONE):
-        best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights)
+    if ratio is not None and fkeys.size and np.all(best == _NONE):
+        best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, ratio <= ratio.min())
 
     und = np.flatnonzero(best != _NONE)
     target = best[und] & _LOW32

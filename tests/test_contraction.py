@@ -71,7 +71,7 @@ def test_units_rigid_motion_and_padding_do_not_change_the_result(cylinder, rng):
 def test_jit_and_no_jit_agree():
     m = trimesh.creation.icosphere(subdivisions=1)
     g = jaxskel.load(m)
-    p = ContractionParams(max_iterations=2, cg_max_iterations=30)
+    p = ContractionParams(max_iterations=1, cg_max_iterations=8)
     with pytest.warns(ContractionWarning, match="did not collapse"):
         a = jaxskel.contract(g, p)
         b = jaxskel.contract(g, p, jit=False)

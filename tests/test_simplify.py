@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import Delaunay
 
 from jaxskel.errors import InputError
 from jaxskel.simplify import Collapse, _Surgery, _unique_faces, collapse, refine_embedding
@@ -347,6 +348,62 @@ def test_torus_chain_has_cycle_rank_equal_to_genus(genus):
     s = graph_summary(c)
     assert s["components"] == 1 and s["cycle_rank"] == genus
     assert s["junctions"] >= 2 * (genus - 1)  # where the connecting tubes meet the loops
+
+
+def holed_sheet(holes=3, spacing=0.05, seed=0):
+    """Flat triangulated plate [0, 3] × [0, 1] with `holes` round holes of radius 0.25.
+
+    Delaunay triangles whose centroid lies in a hole are dropped. Returns (vertices, faces); its
+    cycle rank is `holes`.
+    """
+    rng = np.random.default_rng(seed)
+    centres = np.stack(
+        [0.5 + np.arange(holes) * 2.0 / max(holes - 1, 1), 0 * np.arange(holes) + 0.5], 1
+    )
+    x, y = np.meshgrid(np.arange(0, 3 + 1e-9, spacing), np.arange(0, 1 + 1e-9, spacing))
+    grid = np.stack([x.ravel(), y.ravel()], 1)
+    grid[:, 0] += 0.2 * spacing * rng.standard_normal(grid.shape[0]) * (grid[:, 0] % 3 > 0)
+    angle = np.arange(32) * 2 * np.pi / 32
+    rims = [c + 0.25 * np.stack([np.cos(angle), np.sin(angle)], 1) for c in centres]
+    dist = np.linalg.norm(grid[:, None] - centres[None], axis=2).min(axis=1)
+    points = np.concatenate([grid[dist > 0.25 + 0.5 * spacing], *rims])
+    faces = Delaunay(points).simplices
+    mid = points[faces].mean(axis=1)
+    faces = faces[np.linalg.norm(mid[:, None] - centres[None], axis=2).min(axis=1) > 0.25]
+    vertices = np.concatenate([points, 0 * points[:, :1]], axis=1)
+    return vertices, faces
+
+
+@pytest.mark.parametrize("holes", [1, 3])
+def test_contraction_aware_collapse_keeps_the_holes_of_a_sheet(holes):
+    # A sheet is what a thick plate contracts to; its holes are loops of the skeleton. Whether
+    # the sheet is taken as uncontracted (ratio 1) or as a plate squashed tenfold in z, the
+    # holes survive and no triangle is left.
+    vertices, faces = holed_sheet(holes)
+    assert euler_characteristic(vertices.shape[0], faces) == 1 - holes  # the test mesh itself
+    thick = vertices * [1, 1, 0] + [0, 0, 1] * (np.arange(vertices.shape[0]) % 2)[:, None] * 0.01
+    for original in (vertices, vertices * [1.0, 1.0, 10.0], thick * [1, 1, 10]):
+        c = collapse(vertices, faces, original=original)
+        check_valid(c, vertices)
+        s = graph_summary(c)
+        assert s["components"] == 1 and s["cycle_rank"] == holes
+
+
+@pytest.mark.parametrize(
+    "mesh", [torus(64, 16), torus(8, 6), torus_chain(3)], ids=["64x16", "8x6", "chain3"]
+)
+def test_contraction_aware_collapse_still_kills_tube_meridians(mesh):
+    orig, con, faces = mesh
+    genus = 3 if con.shape[0] > 64 * 16 else 1
+    c = collapse(con, faces, original=orig)
+    check_valid(c, con)
+    s = graph_summary(c)
+    assert s["components"] == 1 and s["cycle_rank"] == genus
+
+
+def test_contraction_aware_collapse_rejects_bad_original():
+    with pytest.raises(InputError, match="original"):
+        collapse(np.zeros((3, 3)), np.array([[0, 1, 2]]), original=np.zeros((2, 3)))
 
 
 def test_tee_gives_a_tree_with_a_junction():
