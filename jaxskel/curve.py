@@ -225,7 +225,8 @@ __all__ = ["merge_close", "prune_twigs", "segment_skeleton", "trace_segments"]
 
 
 def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
-             window: int = 2) -> Skeleton:
+             window: int = 2, weights: np.ndarray | None = None,
+             smoothing: float = 0.0) -> Skeleton:
     """Centre interior segment nodes in their cross-sections.
 
     For an interior node ``j`` of a segment, the tangent is the chord between its neighbours and
@@ -238,8 +239,10 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
     Departs from Au et al. §4.2, whose refinement moves a node by the mean displacement of the
     vertices collapsed into it. On a tube those vertices are often a lopsided part of a ring, and
     the skeleton zigzags around the axis; a perpendicular slab is a whole ring, and its centroid
-    lies on the axis.
+    lies on the axis. ``weights`` (N,), e.g. vertex areas, make the centroid that of the surface
+    rather than of the vertices, so that uneven sampling does not pull it sideways.
     """
+    w_all = np.ones(len(points)) if weights is None else np.asarray(weights, dtype=np.float64)
     nodes = skel.nodes.copy()
     k = len(nodes)
     order = np.argsort(skel.vertex_node, kind="stable")
@@ -267,9 +270,20 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
                 sel = np.abs(along) <= half
                 if sel.sum() < 6:
                     continue
-                shift = off[sel].mean(axis=0)
+                ws = w_all[pool][sel]
+                if not ws.sum() > 0:
+                    continue
+                shift = (ws[:, None] * off[sel]).sum(axis=0) / ws.sum()
                 new[seg[j]] = c + shift - (shift @ t) * t
         nodes = new
+        if smoothing > 0:
+            # Taubin smoothing along each chain (ends and junctions fixed): a shrinking step λ and
+            # an inflating step μ = −(λ + 0.03), so that loops and bends do not shrink.
+            for step in (smoothing, -(smoothing + 0.03)):
+                for seg in skel.segments:
+                    if len(seg) >= 3:
+                        mid = 0.5 * (nodes[seg[:-2]] + nodes[seg[2:]])
+                        nodes[seg[1:-1]] = (1 - step) * nodes[seg[1:-1]] + step * mid
     return Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root,
                                params=skel.params, timings=skel.timings,
                                diagnostics=skel.diagnostics)

@@ -50,6 +50,7 @@ from .solve import SolveInfo, spd_solve
 MATCH_SWEEPS = 16
 #: Pairwise matching rounds per level (two rounds: aggregates of about four nodes, AGMG's choice).
 ROUNDS_PER_LEVEL = 2
+NORMALISE = 1
 #: Largest coarsest level :func:`build_hierarchy` accepts (its inverse is a dense matrix).
 COARSEST_MAX = 4096
 #: Relative shift added to the coarsest diagonal before inverting it, so that a component with
@@ -124,21 +125,27 @@ def _unique_edges(u: np.ndarray, v: np.ndarray, n: int):
     return np.stack([uniq // n, uniq % n], axis=1), inv.reshape(-1)
 
 
-def _pair_round(n: int, edges: np.ndarray, mult: np.ndarray, seed: int) -> np.ndarray:
+def _pair_round(n: int, edges: np.ndarray, strength: np.ndarray, seed: int) -> np.ndarray:
     """One round of deterministic pairwise aggregation. Returns the representative (n,) int64.
 
-    Heavy-edge matching: an edge's priority is its multiplicity (the number of input edges it
-    stands for, which favours compact aggregates), ties broken by a fixed pseudo-random order.
-    Nodes left unmatched join the matched neighbour of highest priority; isolated nodes are
-    paired in index order (their coarse correction is harmless, and it lets padded rows and
-    collapsed components coarsen away).
+    Heavy-edge matching: an edge's priority is its strength ``s_uv / √(d_u d_v)`` (``s`` the sum
+    of the input edges' strengths it stands for, ``d`` their sums per node), ties broken by a
+    fixed pseudo-random order. Nodes left unmatched join the matched neighbour of highest
+    priority; isolated nodes are paired in index order (their coarse correction is harmless, and
+    it lets padded rows and collapsed components coarsen away).
     """
     rep = np.arange(n, dtype=np.int64)
     E = len(edges)
     deg = np.bincount(edges.reshape(-1), minlength=n) if E else np.zeros(n, np.int64)
     if E:
         tie = np.random.default_rng(seed).permutation(E)
-        key = mult.astype(np.int64) * E + tie  # unique per edge
+        d = np.bincount(edges.reshape(-1), weights=np.repeat(strength, 2), minlength=n)
+        d = np.where(d > 0, d, 1.0)
+        rel = strength / np.sqrt(d[edges[:, 0]] * d[edges[:, 1]])
+        if NORMALISE == 0:
+            rel = strength
+        key = np.empty(E, np.int64)
+        key[np.lexsort((tie, rel))] = np.arange(E)  # unique rank per edge
         u = np.concatenate([edges[:, 0], edges[:, 1]])
         v = np.concatenate([edges[:, 1], edges[:, 0]])
         k = np.concatenate([key, key])
@@ -180,7 +187,7 @@ def _coarsen(n: int, edges: np.ndarray, mult: np.ndarray, seed: int):
         a, b = step[ce[:, 0]], step[ce[:, 1]]
         keep = a != b
         ce_new, inv = _unique_edges(a[keep], b[keep], nc_new)
-        cm_new = np.bincount(inv, weights=cm[keep], minlength=len(ce_new)).astype(np.int64)
+        cm_new = np.bincount(inv, weights=cm[keep], minlength=len(ce_new))
         emap_step = np.full(len(ce), -1, np.int64)
         emap_step[keep] = inv
         ok = emap >= 0
@@ -223,7 +230,8 @@ def _members(agg: np.ndarray, nc: int) -> np.ndarray:
     return out
 
 
-def build_hierarchy(ring, ring_mask, *, coarsest: int = 256, max_levels: int = 12) -> Hierarchy:
+def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = 256,
+                    max_levels: int = 12) -> Hierarchy:
     """Host: coarsen the graph of a neighbourhood table into a fixed aggregation hierarchy.
 
     Parameters
@@ -276,7 +284,12 @@ def build_hierarchy(ring, ring_mask, *, coarsest: int = 256, max_levels: int = 1
     slot_edge = np.full(n * R, len(edges), np.int64)
     slot_edge[ok] = inv
 
-    mult = np.ones(len(edges), np.int64)
+    if weights is None:
+        mult = np.ones(len(edges))
+    else:
+        sw = np.asarray(weights, np.float64).reshape(-1)
+        mult = 0.5 * np.bincount(slot_edge[ok], weights=np.maximum(sw[ok], 0.0),
+                                 minlength=len(edges))
     sizes, all_edges, aggs, emaps = [n], [edges], [], []
     nl, el = n, edges
     while nl > coarsest and len(aggs) < max_levels:

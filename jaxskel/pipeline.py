@@ -59,7 +59,13 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple
     nodes_in, edges, vertex_node, radii = prune_twigs(nodes_in, edges, vertex_node, radii)
     skel = Skeleton.from_graph(nodes_in, edges, vertex_node, points)
     skel = densify(skel, points)
-    centred = recentre(skel, points)
+    # Surface area per input vertex (a third of its faces'), so slab centroids are those of the
+    # surface rather than of the sampling.
+    v, f = graph.positions, graph.faces
+    face_area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
+                                     axis=1)
+    area = np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=graph.n)
+    centred = recentre(skel, points, weights=area[graph.vertex_of_input], smoothing=0.5)
     if graph.report.get("closed"):
         # Keep a centred node only where it stays inside the model.
         from .quality import inside
