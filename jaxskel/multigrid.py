@@ -19,19 +19,26 @@ The split follows the rest of the package:
 
 Method: unsmoothed (plain) aggregation with double pairwise matching, as in Notay's AGMG
 (Notay 2010, "An aggregation-based algebraic multigrid method", ETNA 37), with two departures:
-the matching uses only the graph (the weights change every contraction iteration, the graph does
-not), and the K-cycle (inner *flexible* CG at each level, a non-linear map) is replaced by a
-fixed polynomial cycle: at each coarse level the cycle is applied ``gamma`` times as a
-stationary iteration (a W-cycle for ``gamma = 2``), and the coarse correction is over-corrected by
-``alpha`` (Blaheta's over-correction for plain aggregation). Smoothing is Jacobi-preconditioned
-Chebyshev, the same polynomial before and after the coarse correction, so the cycle is symmetric.
+the matching sees only the graph, optionally guided by representative weights (the weights change
+every contraction iteration, the graph does not), and the K-cycle (inner *flexible* CG at each
+level, a non-linear map) is replaced by a fixed cycle: at each coarse level the coarse cycle is
+repeated ``gamma`` times as a stationary iteration (a W-cycle for ``gamma = 2``) and the coarse
+correction is over-corrected by ``alpha`` (the usual remedy for plain aggregation, whose
+piecewise-constant coarse space underestimates smooth errors' energy). Smoothing is
+Jacobi-preconditioned Chebyshev, the same polynomial before and after the coarse correction.
+Measured on cotangent Laplacians with ``c = 10⁻³·mean diagonal`` (condition ~10³), CG reaches
+10⁻⁸ in about 13–26 W-cycle iterations from 2.5k to 1M vertices, where the V-cycle's count grows
+with the number of levels (26 → 49) and Jacobi-CG needs 100–400.
 
-Why the cycle is SPD: let ``S = I − q(D⁻¹A)D⁻¹A`` be the smoother's error propagation; its
-eigenvalues lie in ``(−1, 1)`` because the Chebyshev interval ends at an upper bound of
-``λ(D⁻¹A)``. If the coarse map ``B_c`` is SPD, ``Π = P B_c Pᵀ A`` is A-self-adjoint with
-non-negative eigenvalues, so ``E = S (I − αΠ) S ≺ I`` in the A-inner product and
-``B = (I − E) A⁻¹`` is SPD. By induction (and because ``1 − (1 − μ)^γ > 0`` for
-``μ ∈ (0, 2)``, the range the error bound gives when ``α < 2``) every level's map is SPD.
+Why the cycle is SPD. Write ``μ(B)`` for the spectrum of ``B A`` at a level. The smoother's error
+propagation ``S = I − q(D⁻¹A)D⁻¹A`` has eigenvalues in ``(−1, 1)``, since the Chebyshev interval
+ends at a Gershgorin bound of ``λ(D⁻¹A)``; ``S`` is A-self-adjoint. The coarsest map is an exact
+(slightly shifted) inverse: ``μ ⊂ (0, 1]``. If the level below has ``μ ⊂ (0, 2)``, its
+``γ``-fold repetition ``C = (1 − (1 − BA)^γ) A⁻¹`` is SPD, with ``μ ⊂ (0, 1]`` for even ``γ``,
+so ``Π = P C Pᵀ A`` is A-self-adjoint with eigenvalues in ``[0, 1]`` and the error propagation
+``E = S (I − αΠ) S`` has eigenvalues in ``(1 − α, 1)``: the level's map ``(I − E) A⁻¹`` is SPD
+with ``μ ⊂ (0, α)``, inside ``(0, 2)`` for ``α < 2``. (For ``γ = 1`` any ``α > 0`` gives an SPD
+map; for odd ``γ`` likewise.) In floating point the map is symmetric to rounding.
 """
 
 from __future__ import annotations
@@ -50,7 +57,8 @@ from .solve import SolveInfo, spd_solve
 MATCH_SWEEPS = 16
 #: Pairwise matching rounds per level (two rounds: aggregates of about four nodes, AGMG's choice).
 ROUNDS_PER_LEVEL = 2
-NORMALISE = 1
+#: Matching priorities are compared in bins of 2^(1/STRENGTH_BINS) (a quarter octave).
+STRENGTH_BINS = 4
 #: Largest coarsest level :func:`build_hierarchy` accepts (its inverse is a dense matrix).
 COARSEST_MAX = 4096
 #: Relative shift added to the coarsest diagonal before inverting it, so that a component with
@@ -128,11 +136,11 @@ def _unique_edges(u: np.ndarray, v: np.ndarray, n: int):
 def _pair_round(n: int, edges: np.ndarray, strength: np.ndarray, seed: int) -> np.ndarray:
     """One round of deterministic pairwise aggregation. Returns the representative (n,) int64.
 
-    Heavy-edge matching: an edge's priority is its strength ``s_uv / √(d_u d_v)`` (``s`` the sum
-    of the input edges' strengths it stands for, ``d`` their sums per node), ties broken by a
-    fixed pseudo-random order. Nodes left unmatched join the matched neighbour of highest
-    priority; isolated nodes are paired in index order (their coarse correction is harmless, and
-    it lets padded rows and collapsed components coarsen away).
+    Heavy-edge matching: an edge's priority is its relative strength ``s_uv / √(s_u s_v)``
+    (``s_uv`` the sum of the strengths of the input edges it stands for, ``s_u`` the sum over a
+    node's edges), ties broken by a fixed pseudo-random order. Nodes left unmatched join the
+    matched neighbour of highest priority; isolated nodes are paired in index order (their coarse
+    correction is harmless, and it lets padded rows and collapsed components coarsen away).
     """
     rep = np.arange(n, dtype=np.int64)
     E = len(edges)
@@ -142,8 +150,9 @@ def _pair_round(n: int, edges: np.ndarray, strength: np.ndarray, seed: int) -> n
         d = np.bincount(edges.reshape(-1), weights=np.repeat(strength, 2), minlength=n)
         d = np.where(d > 0, d, 1.0)
         rel = strength / np.sqrt(d[edges[:, 0]] * d[edges[:, 1]])
-        if NORMALISE == 0:
-            rel = strength
+        # Quantise, so that smoothly varying strengths tie and the random order decides: a
+        # strict order along a chain would match only its end in each sweep.
+        rel = np.floor(STRENGTH_BINS * np.log2(np.maximum(rel, 1e-300)))
         key = np.empty(E, np.int64)
         key[np.lexsort((tie, rel))] = np.arange(E)  # unique rank per edge
         u = np.concatenate([edges[:, 0], edges[:, 1]])
@@ -174,12 +183,12 @@ def _pair_round(n: int, edges: np.ndarray, strength: np.ndarray, seed: int) -> n
     return rep
 
 
-def _coarsen(n: int, edges: np.ndarray, mult: np.ndarray, seed: int):
+def _coarsen(n: int, edges: np.ndarray, strength: np.ndarray, seed: int):
     """Compose ``ROUNDS_PER_LEVEL`` pairwise rounds: ``agg (n,)``, coarse size, coarse edges,
-    their multiplicities, and each fine edge's coarse edge (−1 inside an aggregate)."""
+    their strengths, and each fine edge's coarse edge (−1 inside an aggregate)."""
     agg = np.arange(n, dtype=np.int64)
     emap = np.arange(len(edges), dtype=np.int64)
-    nc, ce, cm = n, edges, mult
+    nc, ce, cm = n, edges, strength
     for r in range(ROUNDS_PER_LEVEL):
         rep = _pair_round(nc, ce, cm, seed + r)
         uniq, step = np.unique(rep, return_inverse=True)
@@ -240,6 +249,10 @@ def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = 256,
         Neighbour of each slot (as :class:`jaxskel.laplacian.Neighbourhoods`).
     ring_mask : (n, R) bool
         Valid slots. Rows with no valid slot (isolated or padded vertices) are allowed.
+    weights : (n, R) float, optional
+        Representative slot weights (for instance the cotangent weights of the input shape) to
+        guide the matching towards strongly coupled pairs; the hierarchy then still serves any
+        later weights on the same graph. Default: the graph alone (every edge counts as 1).
     coarsest : int
         Coarsen until at most this many nodes remain (the coarsest level is inverted densely).
     max_levels : int
@@ -285,22 +298,25 @@ def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = 256,
     slot_edge[ok] = inv
 
     if weights is None:
-        mult = np.ones(len(edges))
+        strength = np.ones(len(edges))
     else:
-        sw = np.asarray(weights, np.float64).reshape(-1)
-        mult = 0.5 * np.bincount(slot_edge[ok], weights=np.maximum(sw[ok], 0.0),
-                                 minlength=len(edges))
+        sw = np.asarray(weights, np.float64)
+        if sw.shape != ring.shape or not np.all(np.isfinite(sw[ring_mask])):
+            raise InputError(f"multigrid.build_hierarchy: weights {sw.shape} must be finite and "
+                             f"shaped like ring {ring.shape}, or None to coarsen by graph alone.")
+        strength = 0.5 * np.bincount(slot_edge[ok], weights=np.maximum(sw.reshape(-1)[ok], 0.0),
+                                     minlength=len(edges))
     sizes, all_edges, aggs, emaps = [n], [edges], [], []
     nl, el = n, edges
     while nl > coarsest and len(aggs) < max_levels:
-        agg, nc, ce, cm, emap = _coarsen(nl, el, mult, seed=len(aggs))
+        agg, nc, ce, strength, emap = _coarsen(nl, el, strength, seed=len(aggs))
         if nc == nl:
             break
         aggs.append(agg)
         emaps.append(emap)
         sizes.append(nc)
         all_edges.append(ce)
-        nl, el, mult = nc, ce, cm
+        nl, el = nc, ce
     if nl > COARSEST_MAX:
         raise InputError(f"multigrid.build_hierarchy: {len(aggs)} levels leave {nl} nodes, more "
                          f"than the coarsest dense solve allows ({COARSEST_MAX}); raise "
@@ -438,8 +454,9 @@ def _cycle(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float, ga
 
 
 def vcycle(levels: Levels, r: jax.Array, *, degree: int = 2, ratio: float = 4.0, gamma: int = 2,
-           alpha: float = 1.0) -> jax.Array:
-    """One multigrid cycle ``z = B r``, a fixed SPD approximation of ``M⁻¹``.
+           alpha: float = 1.5) -> jax.Array:
+    """One multigrid cycle ``z = B r``, a fixed SPD approximation of ``M⁻¹`` (a W-cycle by default;
+    the name follows common usage).
 
     Parameters
     ----------
@@ -468,6 +485,10 @@ def vcycle(levels: Levels, r: jax.Array, *, degree: int = 2, ratio: float = 4.0,
     >>> np.round(np.asarray(vcycle(lv, jnp.array([3.0, 0.0]))), 6).tolist()
     [2.0, 1.0]
     """
+    if degree < 1 or gamma < 1:
+        raise ValueError("multigrid.vcycle: degree and gamma must be >= 1.")
+    if isinstance(alpha, (int, float)) and not 0.0 < alpha < 2.0:
+        raise ValueError(f"multigrid.vcycle: alpha must lie in (0, 2), got {alpha}.")
     vec = r.ndim == 1
     z = _cycle(levels, 0, r[:, None] if vec else r, degree, ratio, gamma, alpha)
     return z[:, 0] if vec else z

@@ -1,0 +1,273 @@
+"""Tests for jaxskel.multigrid: hierarchy invariants, Galerkin operators, an SPD cycle, and CG
+iteration counts against Jacobi-CG on cotangent Laplacians (mesh-size independence included)."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import trimesh
+
+import jaxskel
+from jaxskel import laplacian as lap
+from jaxskel import multigrid as mg
+from jaxskel.errors import InputError
+from jaxskel.solve import spd_solve
+
+TOL = 1e-8
+
+
+class Case:
+    """A mesh graph with its neighbourhoods, cotangent weights and hierarchy."""
+
+    def __init__(self, mesh, **build):
+        self.graph = jaxskel.load(mesh)
+        self.nb = lap.from_graph(self.graph)
+        self.w = lap.cotangent_weights(jnp.asarray(self.graph.positions), self.nb)
+        self.h = mg.build_hierarchy(self.graph.ring, self.graph.ring_mask, **build)
+        self.n = self.graph.n
+        self.mean_diag = float(jnp.mean(jnp.sum(self.w, axis=1)))
+
+
+@functools.cache
+def case(name: str) -> Case:
+    if name.startswith("ico"):
+        return Case(trimesh.creation.icosphere(subdivisions=int(name[3:])))
+    major, minor = {"torus": (64, 32), "torus_fine": (256, 128)}[name]
+    return Case(trimesh.creation.torus(1.0, 0.3, major_sections=major, minor_sections=minor))
+
+
+def _matvec(w, nb, c):
+    return lambda x: c[:, None] * x - lap.apply(w, nb, x)
+
+
+@jax.jit
+def _mg_solve(h, nb, w, c, b):
+    return mg.solve(mg.setup(h, w, c), _matvec(w, nb, c), b, tol=TOL, maxiter=200)
+
+
+@jax.jit
+def _jacobi_solve(nb, w, c, b):
+    inv = 1.0 / (c + jnp.sum(w, axis=1))
+    return spd_solve(_matvec(w, nb, c), b, jnp.zeros_like(b), lambda r: inv[:, None] * r,
+                     tol=TOL, maxiter=5000)
+
+
+def _rhs(n, d=3, seed=0):
+    return jnp.asarray(np.random.default_rng(seed).normal(size=(n, d)))
+
+
+def _operator(cs: Case, kind: str):
+    """(w, c) of the named test operator ``diag(c) − L(w)``."""
+    w, n, m = cs.w, cs.n, cs.mean_diag
+    if kind == "hard":  # condition number ~ 10³
+        c = np.full(n, 1e-3 * m)
+    elif kind == "easy":
+        c = np.ones(n)
+    elif kind == "varying":  # c over four orders of magnitude, vertex by vertex
+        c = m * 10.0 ** np.random.default_rng(1).uniform(-4.0, 0.0, n)
+    elif kind == "stiff":  # the contraction's late iterations: W_L large against W_H = 1
+        w, c = 1e3 * w, np.ones(n)
+    return w, jnp.asarray(c)
+
+
+def _dense_operator(cs: Case, w, c):
+    """``diag(c) − L`` assembled with scipy from the slots (symmetrised)."""
+    ring, mask = np.asarray(cs.nb.ring), np.asarray(cs.nb.ring_mask)
+    i, k = np.nonzero(mask)
+    W = sp.coo_matrix((np.asarray(w)[i, k], (i, ring[i, k])), shape=(cs.n, cs.n)).toarray()
+    W = 0.5 * (W + W.T)
+    return np.diag(np.asarray(c) + W.sum(1)) - W
+
+
+def _level_dense(lv: mg.Levels, lvl: int):
+    e = np.asarray(lv.hierarchy.edges[lvl])
+    a = np.asarray(lv.weight[lvl][:-1])
+    A = np.diag(np.asarray(lv.diag[lvl]))
+    np.add.at(A, (e[:, 0], e[:, 1]), -a)
+    np.add.at(A, (e[:, 1], e[:, 0]), -a)
+    return A
+
+
+# --- host: hierarchy ---------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["ico4", "torus"])
+def test_hierarchy_is_consistent(name):
+    cs = case(name)
+    h = cs.h
+    n_levels = len(h.agg)
+    assert n_levels >= 2 and h.nbr[-1].shape[0] <= 256
+    for lvl in range(n_levels):
+        agg, members = np.asarray(h.agg[lvl]), np.asarray(h.members[lvl])
+        nf, nc = len(agg), members.shape[0]
+        assert nf >= 3 * nc, "coarsening factor below 3"
+        np.testing.assert_array_equal(np.sort(np.unique(agg)), np.arange(nc))
+        # members lists exactly the nodes of each aggregate
+        i, k = np.nonzero(members < nf)
+        np.testing.assert_array_equal(agg[members[i, k]], i)
+        assert np.sum(members < nf) == nf
+        # each fine edge lands on the coarse edge joining its ends' aggregates, or inside one
+        fe, ce = np.asarray(h.edges[lvl]), np.asarray(h.edges[lvl + 1])
+        em = np.asarray(h.edge_coarse[lvl])
+        ends = np.sort(agg[fe], axis=1)
+        inside = em == len(ce)
+        np.testing.assert_array_equal(ends[inside, 0], ends[inside, 1])
+        np.testing.assert_array_equal(ends[~inside], ce[em[~inside]])
+        assert len(np.unique(em[~inside])) == len(ce)  # every coarse edge has a fine edge
+    for lvl in range(n_levels + 1):  # neighbour tables match the edge lists, both directions
+        nbr, ne = np.asarray(h.nbr[lvl]), np.asarray(h.nbr_edge[lvl])
+        e = np.asarray(h.edges[lvl])
+        assert np.all(e[:, 0] < e[:, 1])
+        i, k = np.nonzero(ne < len(e))
+        pairs = np.sort(np.c_[i, nbr[i, k]], axis=1)
+        np.testing.assert_array_equal(pairs, e[ne[i, k]])
+        assert len(i) == 2 * len(e)
+
+
+def test_hierarchy_is_deterministic():
+    cs = case("torus")
+    g = cs.graph
+    for weights in (None, np.asarray(cs.w)):
+        a = mg.build_hierarchy(g.ring, g.ring_mask, weights)
+        b = mg.build_hierarchy(g.ring.copy(), g.ring_mask.copy(), weights)
+        la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
+        assert len(la) == len(lb)
+        for x, y in zip(la, lb, strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_padded_rows_and_components():
+    # Two spheres far apart (no bridge) padded with isolated rows, as the contraction pads them.
+    s = trimesh.creation.icosphere(subdivisions=3)
+    t = s.copy()
+    t.apply_translation([10.0, 0.0, 0.0])
+    g = jaxskel.load(trimesh.util.concatenate([s, t]))
+    n, n_pad = g.n, g.n + 300
+    nb = lap.from_graph(g, n_pad, g.ring.shape[1] + 2)
+    h = mg.build_hierarchy(nb.ring, nb.ring_mask)
+    assert h.nbr[-1].shape[0] <= 256
+    w = lap.cotangent_weights(jnp.zeros((n_pad, 3)).at[:n].set(g.positions), nb)
+    c = jnp.full(n_pad, 1e-3 * float(jnp.mean(jnp.sum(w[:n], 1))))
+    b = _rhs(n_pad)
+    x, info = _mg_solve(h, nb, w, c, b)
+    assert int(info.iterations) <= 30 and float(info.residual) <= TOL
+    np.testing.assert_allclose(x[n:], b[n:] / c[n:, None], rtol=1e-8)  # isolated rows: b / c
+    # A zero mass on the isolated rows leaves them singular: the cycle stays finite there.
+    z = mg.vcycle(mg.setup(h, w, c.at[n:].set(0.0)), b)
+    assert bool(jnp.all(jnp.isfinite(z)))
+
+
+def test_bad_input_raises():
+    with pytest.raises(InputError, match="same"):
+        mg.build_hierarchy(np.zeros((3, 2), int), np.ones((3, 3), bool))
+    with pytest.raises(InputError, match="outside"):
+        mg.build_hierarchy(np.array([[1], [5]]), np.ones((2, 1), bool))
+    with pytest.raises(InputError, match="weights"):
+        mg.build_hierarchy(np.array([[1], [0]]), np.ones((2, 1), bool), np.ones((2, 2)))
+    lv = mg.setup(case("ico4").h, *_operator(case("ico4"), "easy"))
+    with pytest.raises(ValueError, match="alpha"):
+        mg.vcycle(lv, _rhs(case("ico4").n), alpha=2.5)
+
+
+# --- jit: numbers and the cycle ------------------------------------------------------------------
+def test_setup_is_galerkin():
+    cs = case("ico4")
+    w, c = _operator(cs, "varying")
+    lv = mg.setup(cs.h, w, c)
+    A = _dense_operator(cs, w, c)
+    np.testing.assert_allclose(_level_dense(lv, 0), A, atol=1e-12 * np.abs(A).max())
+    for lvl, agg in enumerate(cs.h.agg):
+        agg = np.asarray(agg)
+        P = np.zeros((len(agg), agg.max() + 1))
+        P[np.arange(len(agg)), agg] = 1.0
+        A = P.T @ A @ P
+        np.testing.assert_allclose(_level_dense(lv, lvl + 1), A, atol=1e-10 * np.abs(A).max())
+    inv = np.asarray(lv.coarse_inverse)
+    np.testing.assert_allclose(inv @ A, np.eye(len(A)), atol=1e-8)
+
+
+def test_cycle_is_symmetric_positive_definite_dense():
+    # Small enough to form B: three levels on 642 vertices.
+    g = jaxskel.load(trimesh.creation.icosphere(subdivisions=3))
+    nb = lap.from_graph(g)
+    h = mg.build_hierarchy(g.ring, g.ring_mask, coarsest=16)
+    assert len(h.agg) >= 3
+    w = lap.cotangent_weights(jnp.asarray(g.positions), nb)
+    c = jnp.full(g.n, 1e-3 * float(jnp.mean(jnp.sum(w, 1))))
+    B = np.asarray(mg.vcycle(mg.setup(h, w, c), jnp.eye(g.n)))
+    assert np.abs(B - B.T).max() <= 1e-12 * np.abs(B).max()
+    assert np.linalg.eigvalsh(0.5 * (B + B.T)).min() > 0
+    # Spectrum of B A: positive, below alpha = 1.5 (see the module notes), condition modest.
+    A = np.diag(np.asarray(c) + np.asarray(jnp.sum(w, 1))) - (
+        np.asarray(lap.apply(w, nb, jnp.eye(g.n))) + np.diag(np.asarray(jnp.sum(w, 1))))
+    mu = np.sort(np.linalg.eigvals(B @ A).real)
+    assert mu[0] > 0 and mu[-1] < 1.5 + 1e-9 and mu[-1] / mu[0] < 10
+
+
+@pytest.mark.parametrize("kind", ["hard", "varying", "stiff"])
+def test_cycle_is_symmetric_and_positive(kind):
+    cs = case("torus")
+    w, c = _operator(cs, kind)
+    cyc = jax.jit(lambda h, w, c, r: mg.vcycle(mg.setup(h, w, c), r))
+    u, v = _rhs(cs.n, 1, seed=2), _rhs(cs.n, 1, seed=3)
+    bu, bv = cyc(cs.h, w, c, u), cyc(cs.h, w, c, v)
+    scale = float(jnp.linalg.norm(u) * jnp.linalg.norm(bv))
+    assert abs(float(jnp.vdot(u, bv) - jnp.vdot(v, bu))) <= 1e-10 * scale
+    assert float(jnp.vdot(u, bu)) > 0 and float(jnp.vdot(v, bv)) > 0
+    assert bool(jnp.all(jnp.isfinite(bu)))
+
+
+@pytest.mark.parametrize("name", ["ico4", "torus"])
+@pytest.mark.parametrize("kind", ["hard", "easy", "varying", "stiff"])
+def test_pcg_converges_far_faster_than_jacobi(name, kind):
+    cs = case(name)
+    w, c = _operator(cs, kind)
+    b = _rhs(cs.n)
+    x, info = _mg_solve(cs.h, cs.nb, w, c, b)
+    _, jac = _jacobi_solve(cs.nb, w, c, b)
+    it, it_jac = int(info.iterations), int(jac.iterations)
+    # the residual is real: recompute it independently
+    A = _dense_operator(cs, w, c)
+    res = np.linalg.norm(A @ np.asarray(x) - np.asarray(b), axis=0) / np.linalg.norm(b, axis=0)
+    assert res.max() <= 1.01 * TOL
+    # Jacobi needs ~30-40 (easy), ~50 (varying: most rows are diagonally dominant), 100-1000
+    # (hard, stiff).
+    limit, ratio = {"easy": (12, 2), "varying": (15, 3)}.get(kind, (25, 5))
+    assert it <= limit and it * ratio < it_jac, (it, it_jac)
+
+
+@pytest.mark.parametrize("coarse, fine", [("ico4", "ico6"), ("torus", "torus_fine")])
+def test_iterations_do_not_grow_with_mesh_size(coarse, fine):
+    its, jacs = [], []
+    for name in (coarse, fine):
+        cs = case(name)
+        w, c = _operator(cs, "hard")
+        b = _rhs(cs.n)
+        its.append(int(_mg_solve(cs.h, cs.nb, w, c, b)[1].iterations))
+        jacs.append(int(_jacobi_solve(cs.nb, w, c, b)[1].iterations))
+    assert case(fine).n >= 15 * case(coarse).n
+    assert its[1] <= its[0] + 5 and its[1] <= 25, its
+    assert jacs[1] > 1.5 * jacs[0], jacs  # the problem did get harder for Jacobi
+
+
+def test_jit_vmap_and_columns():
+    cs = case("ico4")
+    r = _rhs(cs.n)
+    w, c = _operator(cs, "hard")
+    ws = jnp.stack([w, 3.0 * w])
+    cs_ = jnp.stack([c, jnp.ones(cs.n)])
+
+    def apply(w, c, r):
+        return mg.vcycle(mg.setup(cs.h, w, c), r)
+
+    batched = jax.vmap(apply, in_axes=(0, 0, None))(ws, cs_, r)
+    for k in range(2):
+        np.testing.assert_allclose(batched[k], jax.jit(apply)(ws[k], cs_[k], r), rtol=1e-12,
+                                   atol=1e-14)
+    eager = apply(w, c, r)
+    np.testing.assert_allclose(jax.jit(apply)(w, c, r), eager, rtol=1e-10, atol=1e-14)
+    # columns are independent, and a vector is a single column
+    np.testing.assert_allclose(apply(w, c, r[:, 1]), eager[:, 1], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(apply(w, c, 2.0 * r[:, ::-1])[:, ::-1], 2.0 * eager, rtol=1e-12,
+                               atol=1e-14)
