@@ -4,8 +4,6 @@ All lengths here are *relative*: they multiply a length measured on the input (i
 diagonal or a local edge length), so that results do not depend on the input's units.
 """
 
-import os
-
 # --- graph conversion (meshgraph.py) -------------------------------------------------------------
 #: Vertices closer than this fraction of the bounding-box diagonal are welded. Coarser than
 #: trimesh's absolute 1e-8 so that the result does not depend on units.
@@ -29,8 +27,8 @@ COT_MAX = 100.0
 #: Slot weights are clamped to [W_MIN, W_MAX]: non-negative so that −L is an M-matrix (no
 #: fold-overs, and the preconditioner below is exact in structure), and bounded so that a collapsing
 #: sliver cannot make the normal equations arbitrarily ill-conditioned.
-W_MIN = float(os.environ.get("JAXSKEL_WMIN", 0.0))
-W_MAX = float(os.environ.get("JAXSKEL_WMAX", 10.0))
+W_MIN = 0.0
+W_MAX = 10.0
 #: Squared lengths below this (in normalised units, where the RMS radius is 1) count as zero.
 TINY = 1e-30
 

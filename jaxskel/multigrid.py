@@ -407,7 +407,7 @@ def level_matvec(levels: Levels, lvl: int, x: jax.Array) -> jax.Array:
     """``A_l x`` for ``x`` (n_l, d) (gathers only)."""
     h = levels.hierarchy
     wt = levels.weight[lvl][h.nbr_edge[lvl]]
-    return levels.diag[lvl][:, None] * x - jnp.einsum("nr,nrd->nd", wt, x[h.nbr[lvl]])
+    return levels.diag[lvl][:, None] * x - jnp.sum(wt[:, :, None] * x[h.nbr[lvl]], axis=1)
 
 
 def _chebyshev(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float,
@@ -441,12 +441,15 @@ def _cycle(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float, ga
     x, res = _chebyshev(levels, lvl, r, degree, ratio)
     zero = jnp.zeros((1,) + res.shape[1:], res.dtype)
     rc = jnp.sum(jnp.concatenate([res, zero])[h.members[lvl]], axis=1)
-    ec = _cycle(levels, lvl + 1, rc, degree, ratio, gamma, alpha)
-    if gamma > 1 and lvl + 1 < len(h.agg):
+    if gamma == 1 or lvl + 1 == len(h.agg):
+        ec = _cycle(levels, lvl + 1, rc, degree, ratio, gamma, alpha)
+    else:
+        # Stationary repetitions from zero; one loop body keeps the trace linear in the depth
+        # (the first product with e = 0 is wasted, on a level four times smaller).
         def again(_, e):
             return e + _cycle(levels, lvl + 1, rc - level_matvec(levels, lvl + 1, e), degree,
                               ratio, gamma, alpha)
-        ec = jax.lax.fori_loop(1, gamma, again, ec)
+        ec = jax.lax.fori_loop(0, gamma, again, jnp.zeros_like(rc))
     x = x + alpha * ec[h.agg[lvl]]
     res = r - level_matvec(levels, lvl, x)
     dx, _ = _chebyshev(levels, lvl, res, degree, ratio, residual=False)
