@@ -232,7 +232,8 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
     For an interior node ``j`` of a segment, the tangent is the chord between its neighbours and
     the cross-section is the slab of input vertices, mapped to the nodes ``j − window … j +
     window``, that lie within half a node spacing of the plane through the node perpendicular to
-    the tangent. The node moves, within that plane, to the slab's centroid. Ends and junctions stay.
+    the tangent. The node moves, within that plane, to the slab's centroid. A leaf moves sideways
+    to the centroid of its own vertices; junctions stay.
 
     Notes
     -----
@@ -245,6 +246,7 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
     w_all = np.ones(len(points)) if weights is None else np.asarray(weights, dtype=np.float64)
     nodes = skel.nodes.copy()
     k = len(nodes)
+    deg = skel.degree
     order = np.argsort(skel.vertex_node, kind="stable")
     start = np.searchsorted(skel.vertex_node[order], np.arange(k + 1))
     for _ in range(iterations):
@@ -275,6 +277,20 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
                     continue
                 shift = (ws[:, None] * off[sel]).sum(axis=0) / ws.sum()
                 new[seg[j]] = c + shift - (shift @ t) * t
+            # A leaf moves sideways onto the centroid of its own vertices (the cap of a limb).
+            for end, nxt in ((0, 1), (m - 1, m - 2)):
+                leaf = seg[end]
+                if deg[leaf] != 1:
+                    continue
+                t = nodes[leaf] - nodes[seg[nxt]]
+                tn = float(np.linalg.norm(t))
+                own = order[start[leaf]:start[leaf + 1]]
+                ws = w_all[own]
+                if tn <= 0 or len(own) < 6 or not ws.sum() > 0:
+                    continue
+                t = t / tn
+                shift = (ws[:, None] * (points[own] - nodes[leaf])).sum(axis=0) / ws.sum()
+                new[leaf] = nodes[leaf] + shift - (shift @ t) * t
         nodes = new
         if smoothing > 0:
             # Taubin smoothing along each chain (ends and junctions fixed): a shrinking step λ and

@@ -407,7 +407,7 @@ def level_matvec(levels: Levels, lvl: int, x: jax.Array) -> jax.Array:
     """``A_l x`` for ``x`` (n_l, d) (gathers only)."""
     h = levels.hierarchy
     wt = levels.weight[lvl][h.nbr_edge[lvl]]
-    return levels.diag[lvl][:, None] * x - jnp.sum(wt[:, :, None] * x[h.nbr[lvl]], axis=1)
+    return levels.diag[lvl][:, None] * x - jnp.einsum("nr,nrd->nd", wt, x[h.nbr[lvl]])
 
 
 def _chebyshev(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float,

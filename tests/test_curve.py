@@ -64,7 +64,7 @@ def test_recentre_moves_zigzag_onto_axis():
     skel = Skeleton.from_graph(zig, np.stack([np.arange(8), np.arange(1, 9)], 1), vn, pts)
     out = recentre(skel, pts)
     assert np.abs(out.nodes[1:-1, 1]).max() < 0.01
-    np.testing.assert_allclose(out.nodes[[0, -1]], zig[[0, -1]])
+    np.testing.assert_allclose(out.nodes[[0, -1]], zig[[0, -1]], atol=0.02)
 
 
 def test_densify_and_segment_skeleton_on_a_bent_tube():

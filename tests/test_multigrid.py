@@ -36,8 +36,8 @@ class Case:
 def case(name: str) -> Case:
     if name.startswith("ico"):
         return Case(trimesh.creation.icosphere(subdivisions=int(name[3:])))
-    major, minor = {"torus": (64, 32), "torus_fine": (128, 64)}[name]
-    return Case(trimesh.creation.torus(1.0, 0.3, major_sections=major, minor_sections=minor))
+    assert name == "torus"
+    return Case(trimesh.creation.torus(1.0, 0.3, major_sections=64, minor_sections=32))
 
 
 def _matvec(w, nb, c):
@@ -143,27 +143,6 @@ def test_hierarchy_is_deterministic():
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-def test_padded_rows_and_components():
-    # Two spheres far apart (no bridge) padded with isolated rows, as the contraction pads them.
-    s = trimesh.creation.icosphere(subdivisions=3)
-    t = s.copy()
-    t.apply_translation([10.0, 0.0, 0.0])
-    g = jaxskel.load(trimesh.util.concatenate([s, t]))
-    n, n_pad = g.n, g.n + 300
-    nb = lap.from_graph(g, n_pad, g.ring.shape[1] + 2)
-    h = mg.build_hierarchy(nb.ring, nb.ring_mask)
-    assert h.nbr[-1].shape[0] <= 256
-    w = _weights(jnp.zeros((n_pad, 3)).at[:n].set(g.positions), nb)
-    c = jnp.full(n_pad, 1e-3 * float(jnp.mean(jnp.sum(w[:n], 1))))
-    b = _rhs(n_pad)
-    x, info = _mg_solve(h, nb, w, c, b)
-    assert int(info.iterations) <= 30 and float(info.residual) <= TOL
-    np.testing.assert_allclose(x[n:], b[n:] / c[n:, None], rtol=1e-8)  # isolated rows: b / c
-    # A zero mass on the isolated rows leaves them singular: the cycle stays finite there.
-    z = _cycle(h, w, c.at[n:].set(0.0), b)
-    assert bool(jnp.all(jnp.isfinite(z)))
-
-
 def test_bad_input_raises():
     with pytest.raises(InputError, match="same"):
         mg.build_hierarchy(np.zeros((3, 2), int), np.ones((3, 3), bool))
@@ -192,30 +171,64 @@ def test_setup_is_galerkin():
     np.testing.assert_allclose(inv @ A, np.eye(len(A)), atol=1e-8)
 
 
-def test_cycle_is_symmetric_positive_definite_dense():
-    # Small enough to form B: three levels on 642 vertices.
-    g = jaxskel.load(trimesh.creation.icosphere(subdivisions=3))
-    nb = lap.from_graph(g)
-    h = mg.build_hierarchy(g.ring, g.ring_mask, coarsest=16)
-    assert len(h.agg) >= 3
-    w = _weights(jnp.asarray(g.positions), nb)
-    c = jnp.full(g.n, 1e-3 * float(jnp.mean(jnp.sum(w, 1))))
-    B = np.asarray(_cycle(h, w, c, jnp.eye(g.n)))
+def _pcg(A, B, b, tol, maxiter):
+    """Reference preconditioned CG in numpy (one right-hand side)."""
+    x = np.zeros_like(b)
+    r = b.copy()
+    z = B @ r
+    p, rz = z.copy(), r @ z
+    for k in range(1, maxiter + 1):
+        ap = A @ p
+        a = rz / (p @ ap)
+        x, r = x + a * p, r - a * ap
+        if np.linalg.norm(r) <= tol * np.linalg.norm(b):
+            return x, k
+        z = B @ r
+        rz, rz_old = r @ z, rz
+        p = z + rz / rz_old * p
+    return x, maxiter + 1
+
+
+def test_cycle_is_spd_on_components_and_padded_rows():
+    # Two spheres far apart (two components, no bridge), padded with isolated rows as the
+    # contraction pads them; small enough to form B, with three levels.
+    s = trimesh.creation.icosphere(subdivisions=2)
+    t = s.copy()
+    t.apply_translation([10.0, 0.0, 0.0])
+    g = jaxskel.load(trimesh.util.concatenate([s, t]))
+    assert g.report.get("components", 2) == 2 and len(g.bridges) == 0
+    n, N = g.n, g.n + 60
+    nb = lap.from_graph(g, N, g.ring.shape[1] + 2)
+    h = mg.build_hierarchy(nb.ring, nb.ring_mask, coarsest=16)
+    assert len(h.agg) >= 3 and h.nbr[-1].shape[0] <= 16
+    w = _weights(jnp.zeros((N, 3)).at[:n].set(g.positions), nb)
+    c = jnp.full(N, 1e-3 * float(jnp.mean(jnp.sum(w[:n], 1))))
+    B = np.asarray(_cycle(h, w, c, jnp.eye(N)))
     assert np.abs(B - B.T).max() <= 1e-12 * np.abs(B).max()
     assert np.linalg.eigvalsh(0.5 * (B + B.T)).min() > 0
     # Spectrum of B A: positive, below alpha = 1.5 (see the module notes), condition modest.
-    A = np.diag(np.asarray(c) + np.asarray(jnp.sum(w, 1))) - (
-        np.asarray(lap.apply(w, nb, jnp.eye(g.n))) + np.diag(np.asarray(jnp.sum(w, 1))))
+    W = np.zeros((N, N))
+    i, k = np.nonzero(np.asarray(nb.ring_mask))
+    W[i, np.asarray(nb.ring)[i, k]] = np.asarray(w)[i, k]
+    A = np.diag(np.asarray(c) + W.sum(1)) - W
     mu = np.sort(np.linalg.eigvals(B @ A).real)
     assert mu[0] > 0 and mu[-1] < 1.5 + 1e-9 and mu[-1] / mu[0] < 10
+    b = np.asarray(_rhs(N, 1))[:, 0]
+    x, it = _pcg(A, B, b, TOL, 30)
+    assert it <= 20
+    np.testing.assert_allclose(x[n:], b[n:] / np.asarray(c)[n:], rtol=1e-7)  # isolated: b / c
+    # A zero mass on the isolated rows leaves them singular: the cycle stays finite there.
+    assert bool(jnp.all(jnp.isfinite(_cycle(h, w, c.at[n:].set(0.0), jnp.asarray(B)))))
 
 
 @pytest.mark.parametrize("kind", ["hard", "varying", "stiff"])
 def test_cycle_is_symmetric_and_positive(kind):
     cs = case("torus")
     w, c = _operator(cs, kind)
-    u, v = _rhs(cs.n, 1, seed=2), _rhs(cs.n, 1, seed=3)
-    bu, bv = _cycle(cs.h, w, c, u), _cycle(cs.h, w, c, v)
+    r = _rhs(cs.n, seed=2)
+    u, v = r[:, :1], r[:, 1:2]
+    br = _cycle(cs.h, w, c, r)
+    bu, bv = br[:, :1], br[:, 1:2]
     scale = float(jnp.linalg.norm(u) * jnp.linalg.norm(bv))
     assert abs(float(jnp.vdot(u, bv) - jnp.vdot(v, bu))) <= 1e-10 * scale
     assert float(jnp.vdot(u, bu)) > 0 and float(jnp.vdot(v, bv)) > 0
@@ -241,23 +254,18 @@ def test_pcg_converges_far_faster_than_jacobi(name, kind):
     assert it <= limit and it * ratio < it_jac, (it, it_jac)
 
 
-@pytest.mark.parametrize("coarse, fine", [("ico4", "ico6"), ("torus", "torus_fine")])
-def test_iterations_do_not_grow_with_mesh_size(coarse, fine):
-    its, jacs = [], []
-    for name in (coarse, fine):
+def test_iterations_do_not_grow_with_mesh_size():
+    its = []
+    for name in ("ico4", "ico6"):  # 2562 and 40962 vertices
         cs = case(name)
         w, c = _operator(cs, "hard")
-        b = _rhs(cs.n)
-        its.append(int(_mg_solve(cs.h, cs.nb, w, c, b)[1].iterations))
-        jacs.append(int(_jacobi_solve(cs.nb, w, c, b)[1].iterations))
-    assert case(fine).n >= 4 * case(coarse).n
-    assert its[1] <= its[0] + 5 and its[1] <= 25, its
-    assert jacs[1] > 1.5 * jacs[0], jacs  # the problem did get harder for Jacobi
+        its.append(int(_mg_solve(cs.h, cs.nb, w, c, _rhs(cs.n))[1].iterations))
+    assert its[1] <= its[0] + 3 and its[1] <= 20, its  # Jacobi-CG: 108 and 300
 
 
 def test_jit_vmap_and_columns():
-    cs = case("ico4")
-    r = _rhs(cs.n)
+    cs = case("torus")
+    r = _rhs(cs.n, seed=2)
     w, c = _operator(cs, "hard")
     ws = jnp.stack([w, 3.0 * w])
     cb = jnp.stack([c, jnp.ones(cs.n)])

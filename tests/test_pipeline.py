@@ -27,7 +27,14 @@ def test_cylinder_skeleton_is_its_axis():
     f = figure("cylinder", 30)
     s = skeleton_of("cylinder", 30)
     err = quality.axis_error(s.nodes, f.axes, f.axis_radii)
-    assert np.median(err) < 0.1 and err.max() < 0.5
+    inner = np.setdiff1d(np.arange(len(s.nodes)), s.leaves)
+    assert np.median(err) < 0.1 and err[inner].max() < 0.5
+    # The leaves sit in the caps, beyond the ends of the true axis, but on its line.
+    a, b = f.axes[0][0], f.axes[0][-1]
+    t = (b - a) / np.linalg.norm(b - a)
+    off = s.nodes[s.leaves] - a
+    lateral = np.linalg.norm(off - (off @ t)[:, None] * t, axis=1)
+    assert lateral.max() < 0.3 * f.axis_radii[0][0]
     assert quality.axis_coverage(s.nodes, f.axes, f.axis_radii, tol=1.0) > 0.9
 
 
