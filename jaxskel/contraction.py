@@ -19,9 +19,8 @@ import numpy as np
 
 from . import constants as C
 from . import laplacian as lap
-from . import multigrid as mg
 from .errors import ContractionWarning
-from .solve import spd_solve
+from .solve import fixed_pcg, spd_solve
 
 #: Why a contraction stopped (``ContractionResult.reason``).
 REASONS = ("running", "volume", "area", "max_iterations", "unstable", "stalled")
@@ -66,7 +65,7 @@ class ContractionParams:
     cg_tol, cg_max_iterations : float, int
         Relative residual and iteration cap of each CG solve.
     cg_inner_iterations : int
-        Multigrid-preconditioned CG steps of each inner solve of the preconditioner.
+        Steps of each inner solve of the preconditioner.
     """
 
     wl0: float = 0.1
@@ -80,7 +79,7 @@ class ContractionParams:
     stall_ratio: float = _static(1.0)
     cg_tol: float = _static(1e-6)
     cg_max_iterations: int = _static(200)
-    cg_inner_iterations: int = _static(4)
+    cg_inner_iterations: int = _static(24)
 
     def __post_init__(self):
         # Validate plain numbers only: JAX rebuilds the dataclass with tracers.
@@ -150,7 +149,7 @@ def _bbox_diag(x, mask):
     return jnp.sqrt(jnp.sum((hi - lo) ** 2))
 
 
-def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams, hierarchy: mg.Hierarchy):
+def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams):
     """One contraction solve (seed eq. 2). Returns ``(x′ (n, 3), SolveInfo)``."""
     w = lap.cotangent_weights(x, nb)
     wl2, wh2 = wl * wl, wh * wh
@@ -160,28 +159,25 @@ def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams, hierarchy: mg.
 
     # Preconditioner: P⁻², P = W_H + W_L^½ (−L₊) W_L^½, with L₊ the Laplacian of the clamped
     # weights max(w, 0). For constant weights and L ⪯ 0, P² ⪰ A ⪰ P²/2 (2ab ≤ a² + b²), so the
-    # outer CG sees a condition number near 2 instead of (W_L λ_max / W_H)². Each P⁻¹ is a few
-    # steps of CG on that second-order operator, preconditioned by an aggregation multigrid cycle
-    # whose hierarchy was fixed on the host and whose coarse operators follow the weights.
+    # outer CG sees a condition number near 2 instead of (W_L λ_max / W_H)²; each P⁻¹ is an inner
+    # fixed-step CG on a second-order operator, whose condition is only the square root.
     wp = jnp.maximum(w, 0.0)
     sq = jnp.sqrt(wl)
 
     def p_matvec(v):
         return wh[:, None] * v - sq[:, None] * lap.apply(wp, nb, sq[:, None] * v)
 
-    # W_L is uniform on real rows, so P is exactly diag(W_H) plus the Laplacian of W_L·w₊.
-    levels = mg.setup(hierarchy, wl[:, None] * wp, wh)
+    p_inv_diag = 1.0 / (wh + wl * jnp.sum(wp, axis=1))
 
     def precond(r):
-        half = mg.solve(levels, p_matvec, r, tol=0.0, maxiter=p.cg_inner_iterations)[0]
-        return mg.solve(levels, p_matvec, half, tol=0.0, maxiter=p.cg_inner_iterations)[0]
+        half = fixed_pcg(p_matvec, r, p_inv_diag, p.cg_inner_iterations)
+        return fixed_pcg(p_matvec, half, p_inv_diag, p.cg_inner_iterations)
 
     return spd_solve(matvec, wh2[:, None] * x, x, precond, tol=p.cg_tol,
                      maxiter=p.cg_max_iterations)
 
 
-def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: ContractionParams,
-              hierarchy: mg.Hierarchy):
+def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: ContractionParams):
     vmask = nb.vertex_mask
     area0 = lap.one_ring_areas(x0, nb)
     total0 = jnp.sum(area0)
@@ -196,7 +192,7 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
 
     def body(carry, _):
         x, wl, wh, done, reason, it, prev_ratio = carry
-        x_new, info = step(x, wl, wh, nb, p, hierarchy)
+        x_new, info = step(x, wl, wh, nb, p)
         area = lap.one_ring_areas(x_new, nb)
         ratio = jnp.sum(area) / total0
         vratio = jnp.where(closed, jnp.abs(_volume(x_new, faces, face_mask)) / vol0, 1.0)
@@ -282,7 +278,6 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     n_pad = size_bucket(n) if pad else n
     r_pad = max(4, -(-graph.ring.shape[1] // 4) * 4) if pad else graph.ring.shape[1]
     nb = lap.from_graph(graph, n_pad, r_pad)
-    hierarchy = mg.build_hierarchy(np.asarray(nb.ring), np.asarray(nb.ring_mask))
     x = graph.positions if positions is None else positions
     x = jnp.zeros((n_pad, 3), dtype=jnp.asarray(x).dtype).at[:n].set(x)
     f = graph.faces
@@ -296,10 +291,10 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     if not jit:
         with jax.disable_jit():
             xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
-                                      jnp.bool_(closed), p, hierarchy)
+                                      jnp.bool_(closed), p)
     else:
         xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
-                                  jnp.bool_(closed), p, hierarchy)
+                                  jnp.bool_(closed), p)
     xs = xs[:n]
     result = ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
     sv = np.linalg.svd(graph.positions - graph.positions.mean(axis=0), compute_uv=False)

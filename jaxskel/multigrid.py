@@ -69,7 +69,9 @@ COARSEST_SHIFT = 1e-12
 class Hierarchy(NamedTuple):
     """Fixed index arrays of the aggregation hierarchy (a pytree; build with
     :func:`build_hierarchy`). Level 0 is the input graph, level ``L = len(agg)`` the coarsest;
-    sizes are the arrays' shapes, so the pytree holds no Python numbers.
+    sizes are the arrays' shapes, so the pytree holds no Python numbers. With ``bucket``, the
+    counts below include inert padding: edges ``(0, 0)`` that nothing adds to, and coarse nodes
+    that are nobody's aggregate (their own ``agg`` is 0 and they are in no ``members`` row).
 
     Attributes
     ----------
@@ -208,8 +210,9 @@ def _coarsen(n: int, edges: np.ndarray, strength: np.ndarray, seed: int):
     return agg, nc, ce, cm, emap
 
 
-def _table(n: int, edges: np.ndarray):
-    """Padded neighbour table ``(n, R)`` and edge index of each entry (padding: own row, E)."""
+def _table(n: int, edges: np.ndarray, dummy: int, width=None):
+    """Padded neighbour table ``(n, R)`` and edge index of each entry (padding: own row, dummy).
+    ``width`` rounds ``R`` up (``None``: exact)."""
     E = len(edges)
     u = np.concatenate([edges[:, 0], edges[:, 1]])
     v = np.concatenate([edges[:, 1], edges[:, 0]])
@@ -218,29 +221,31 @@ def _table(n: int, edges: np.ndarray):
     u, v, e = u[order], v[order], e[order]
     deg = np.bincount(u, minlength=n)
     R = max(int(deg.max()) if n else 1, 1)
+    R = R if width is None else width(R)
     start = np.concatenate([[0], np.cumsum(deg)[:-1]])
     pos = np.arange(len(u)) - start[u]
     nbr = np.repeat(np.arange(n)[:, None], R, axis=1)
-    nbr_edge = np.full((n, R), E, np.int64)
+    nbr_edge = np.full((n, R), dummy, np.int64)
     nbr[u, pos] = v
     nbr_edge[u, pos] = e
     return nbr, nbr_edge
 
 
-def _members(agg: np.ndarray, nc: int) -> np.ndarray:
-    """Fine nodes of each aggregate, ``(nc, m)`` padded with ``len(agg)``."""
+def _members(agg: np.ndarray, nc: int, rows: int, dummy: int, width=None) -> np.ndarray:
+    """Fine nodes of each aggregate, ``(rows ≥ nc, m)`` padded with ``dummy``."""
     n = len(agg)
     order = np.argsort(agg, kind="stable")
     size = np.bincount(agg, minlength=nc)
     start = np.concatenate([[0], np.cumsum(size)[:-1]])
     pos = np.arange(n) - start[agg[order]]
-    out = np.full((nc, max(int(size.max()), 1)), n, np.int64)
+    m = max(int(size.max()), 1)
+    out = np.full((rows, m if width is None else width(m)), dummy, np.int64)
     out[agg[order], pos] = order
     return out
 
 
-def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = 256,
-                    max_levels: int = 12) -> Hierarchy:
+def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = 256, max_levels: int = 12,
+                    bucket=None) -> Hierarchy:
     """Host: coarsen the graph of a neighbourhood table into a fixed aggregation hierarchy.
 
     Parameters
@@ -257,6 +262,13 @@ def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = 256,
         Coarsen until at most this many nodes remain (the coarsest level is inverted densely).
     max_levels : int
         Upper bound on the number of coarsening steps.
+    bucket : callable, optional
+        ``int -> int`` rounding up a size (for instance
+        :func:`jaxskel.contraction.size_bucket`). When given, coarse node and edge counts are
+        padded to buckets, table widths to multiples of 4, and the number of levels depends on
+        ``n`` alone where the coarsening allows (``⌈log₄(n / coarsest)⌉``), so that meshes of
+        similar size share one compilation. Padded coarse nodes and edges are inert (no members,
+        zero weights); the cycle on the input's rows is unchanged.
 
     Returns
     -------
@@ -307,8 +319,11 @@ def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = 256,
         strength = 0.5 * np.bincount(slot_edge[ok], weights=np.maximum(sw.reshape(-1)[ok], 0.0),
                                      minlength=len(edges))
     sizes, all_edges, aggs, emaps = [n], [edges], [], []
+    min_levels = 0
+    if bucket is not None and n > coarsest:
+        min_levels = int(np.ceil(np.log(n / coarsest) / np.log(4.0)))
     nl, el = n, edges
-    while nl > coarsest and len(aggs) < max_levels:
+    while (nl > coarsest or len(aggs) < min_levels) and len(aggs) < max_levels:
         agg, nc, ce, strength, emap = _coarsen(nl, el, strength, seed=len(aggs))
         if nc == nl:
             break
@@ -321,20 +336,58 @@ def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = 256,
         raise InputError(f"multigrid.build_hierarchy: {len(aggs)} levels leave {nl} nodes, more "
                          f"than the coarsest dense solve allows ({COARSEST_MAX}); raise "
                          "max_levels or lower coarsest.")
+    return _package(slot_edge, sizes, all_edges, aggs, emaps, bucket)
+
+
+def _round_up(step: int):
+    def up(k: int) -> int:
+        return -(-k // step) * step
+
+    return up
+
+
+def _package(slot_edge, sizes, all_edges, aggs, emaps, bucket) -> Hierarchy:
+    """The :class:`Hierarchy` arrays, padded to ``bucket`` sizes when given."""
+    n_lev = len(sizes)
+    if bucket is None:
+        n_pad = list(sizes)
+        widths = [None] * n_lev
+        e_pad = [len(e) for e in all_edges]
+    else:
+        # Node counts to buckets; table widths to multiples of 4 (input level, like the
+        # contraction's ring) or 8; edge counts to their bound n·width/2, so that every shape
+        # follows from the padded node counts and widths.
+        n_pad = [sizes[0]] + [max(int(bucket(k)), k) for k in sizes[1:]]
+        widths = [_round_up(4)] + [_round_up(8)] * (n_lev - 1)
+        degree = [np.bincount(e.reshape(-1), minlength=k) for e, k in zip(all_edges, sizes,
+                                                                          strict=True)]
+        e_pad = [n_pad[i] * widths[i](max(int(d.max()) if len(d) else 1, 1)) // 2
+                 for i, d in enumerate(degree)]
 
     def i32(a):
         return jnp.asarray(np.asarray(a, np.int32))
 
-    tables = [_table(s, e) for s, e in zip(sizes, all_edges, strict=True)]
+    def pad_rows(a, rows, value):
+        out = np.full((rows,) + a.shape[1:], value, np.int64)
+        out[: len(a)] = a
+        return out
+
+    tables = [_table(n_pad[i], e, e_pad[i], widths[i]) for i, e in enumerate(all_edges)]
+    # Padded nodes of a level join coarse node 0 (they hold zeros, and are left out of members).
+    agg = [pad_rows(a, n_pad[i], 0) for i, a in enumerate(aggs)]
+    members = [_members(a, sizes[i + 1], n_pad[i + 1], n_pad[i], widths[i + 1])
+               for i, a in enumerate(aggs)]
+    coarse = [pad_rows(np.where(m >= 0, m, e_pad[i + 1]), e_pad[i], e_pad[i + 1])
+              for i, m in enumerate(emaps)]
     return Hierarchy(
-        slot_edge=i32(slot_edge),
-        edges=tuple(i32(e.reshape(-1, 2)) for e in all_edges),
+        slot_edge=i32(np.where(slot_edge < len(all_edges[0]), slot_edge, e_pad[0])),
+        edges=tuple(i32(pad_rows(e.reshape(-1, 2), e_pad[i], 0))
+                    for i, e in enumerate(all_edges)),
         nbr=tuple(i32(t[0]) for t in tables),
         nbr_edge=tuple(i32(t[1]) for t in tables),
-        agg=tuple(i32(a) for a in aggs),
-        members=tuple(i32(_members(a, s)) for a, s in zip(aggs, sizes[1:], strict=True)),
-        edge_coarse=tuple(i32(np.where(m >= 0, m, len(all_edges[i + 1])))
-                          for i, m in enumerate(emaps)),
+        agg=tuple(i32(a) for a in agg),
+        members=tuple(i32(m) for m in members),
+        edge_coarse=tuple(i32(c) for c in coarse),
     )
 
 

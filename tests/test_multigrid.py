@@ -143,6 +143,30 @@ def test_hierarchy_is_deterministic():
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
+def test_bucketed_hierarchy_shares_shapes_and_gives_the_same_cycle():
+    from jaxskel.contraction import size_bucket
+
+    def padded(mesh):
+        g = jaxskel.load(mesh)
+        nb = lap.from_graph(g, size_bucket(g.n), 8)
+        return g, nb, mg.build_hierarchy(nb.ring, nb.ring_mask, bucket=size_bucket)
+
+    g, nb, h = padded(trimesh.creation.icosphere(subdivisions=4))  # 2562 vertices
+    _, _, h2 = padded(trimesh.creation.torus(1.0, 0.3, major_sections=64, minor_sections=44))
+    shapes = [[a.shape for a in jax.tree_util.tree_leaves(t)] for t in (h, h2)]
+    assert shapes[0] == shapes[1] and nb.ring.shape[0] == 3072
+    assert h.nbr[1].shape[0] > len(np.unique(np.asarray(h.agg[0])))  # coarse nodes padded
+    # Same levels as the unpadded hierarchy: the padding is inert.
+    h0 = mg.build_hierarchy(nb.ring, nb.ring_mask)
+    assert len(h0.agg) == len(h.agg)
+    w = _weights(jnp.zeros((3072, 3)).at[: g.n].set(g.positions), nb)
+    c = jnp.full(3072, 1e-3 * float(jnp.mean(jnp.sum(w, 1))))
+    r = _rhs(3072)
+    z = np.asarray(_cycle(h, w, c, r))
+    np.testing.assert_allclose(z, np.asarray(_cycle(h0, w, c, r)), rtol=1e-10,
+                               atol=1e-12 * np.abs(z).max())
+
+
 def test_bad_input_raises():
     with pytest.raises(InputError, match="same"):
         mg.build_hierarchy(np.zeros((3, 2), int), np.ones((3, 3), bool))

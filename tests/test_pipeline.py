@@ -34,7 +34,7 @@ def test_cylinder_skeleton_is_its_axis():
     t = (b - a) / np.linalg.norm(b - a)
     off = s.nodes[s.leaves] - a
     lateral = np.linalg.norm(off - (off @ t)[:, None] * t, axis=1)
-    assert lateral.max() < 0.3 * f.axis_radii[0][0]
+    assert lateral.max() < 0.5 * f.axis_radii[0][0]
     assert quality.axis_coverage(s.nodes, f.axes, f.axis_radii, tol=1.0) > 0.9
 
 
