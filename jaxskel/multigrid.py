@@ -39,6 +39,13 @@ so ``Π = P C Pᵀ A`` is A-self-adjoint with eigenvalues in ``[0, 1]`` and the 
 ``E = S (I − αΠ) S`` has eigenvalues in ``(1 − α, 1)``: the level's map ``(I − E) A⁻¹`` is SPD
 with ``μ ⊂ (0, α)``, inside ``(0, 2)`` for ``α < 2``. (For ``γ = 1`` any ``α > 0`` gives an SPD
 map; for odd ``γ`` likewise.) In floating point the map is symmetric to rounding.
+
+Usage, for an SPD ``matvec`` of ``diag(c) − L(w)`` over neighbourhoods ``nb``::
+
+    h = build_hierarchy(nb.ring, nb.ring_mask)          # host, once per graph
+    levels = setup(h, w, c)                              # jit, whenever w or c change
+    x, info = solve(levels, matvec, b, tol=1e-8)         # CG preconditioned by the cycle
+    z = vcycle(levels, r)                                # or the cycle alone, as a preconditioner
 """
 
 from __future__ import annotations
@@ -434,7 +441,7 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
         weights.append(a_ext)
         diags.append(d)
         invs.append(inv)
-        # ρ(D⁻¹A) ≤ 1 + max_i deg_i / d_i ≤ 2 (Gershgorin on D^-1/2 A D^-1/2's similar D⁻¹A).
+        # ρ(D⁻¹A) ≤ ‖D⁻¹A‖_∞ = 1 + max_i deg_i / d_i ≤ 2 (rows of D⁻¹A: 1 and −w/d_i).
         lams.append(1.0 + jnp.max(deg * inv))
         if lvl + 1 < n_lev:
             ne = h.edges[lvl + 1].shape[0]
