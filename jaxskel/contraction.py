@@ -94,8 +94,9 @@ class ContractionParams:
         return dataclasses.replace(self, **kw)
 
     def to_dict(self) -> dict:
-        return {f.name: float(getattr(self, f.name)) if f.type in ("float",) else
-                getattr(self, f.name) for f in dataclasses.fields(self)}
+        """Plain Python numbers (for JSON): floats for leaves, the static fields as they are."""
+        return {f.name: getattr(self, f.name) if f.metadata.get("static")
+                else float(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
 
 _FIELDS = dataclasses.fields(ContractionParams)

@@ -71,7 +71,6 @@ COARSEST_MAX = 4096
 #: Relative shift added to the coarsest diagonal before inverting it, so that a component with
 #: ``c = 0`` (singular Laplacian block) still gives a finite inverse.
 COARSEST_SHIFT = 1e-12
-UNROLL = 0
 
 
 class Hierarchy(NamedTuple):
@@ -504,11 +503,6 @@ def _cycle(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float, ga
     rc = jnp.sum(jnp.concatenate([res, zero])[h.members[lvl]], axis=1)
     if gamma == 1 or lvl + 1 == len(h.agg):
         ec = _cycle(levels, lvl + 1, rc, degree, ratio, gamma, alpha)
-    elif lvl < UNROLL:
-        ec = _cycle(levels, lvl + 1, rc, degree, ratio, gamma, alpha)
-        for _ in range(gamma - 1):
-            ec = ec + _cycle(levels, lvl + 1, rc - level_matvec(levels, lvl + 1, ec), degree,
-                             ratio, gamma, alpha)
     else:
         # Stationary repetitions from zero; one loop body keeps the trace linear in the depth
         # (the first product with e = 0 is wasted, on a level four times smaller).

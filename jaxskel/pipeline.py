@@ -154,12 +154,4 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
                   for k, v in graph.report.items()},
         **info,
     }
-    return skel.with_(params={k: v for k, v in _params_dict(p).items()}, timings=timings,
-                      diagnostics=diagnostics)
-
-
-def _params_dict(p: ContractionParams) -> dict:
-    import dataclasses
-
-    return {f.name: (float(getattr(p, f.name)) if not f.metadata.get("static")
-                     else getattr(p, f.name)) for f in dataclasses.fields(p)}
+    return skel.with_(params=p.to_dict(), timings=timings, diagnostics=diagnostics)
