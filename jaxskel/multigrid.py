@@ -1,9 +1,9 @@
 """HOST aggregation hierarchy + JIT algebraic multigrid for ``M = diag(c) + Lap_w``.
 
 ``Lap_w`` is the (positive semi-definite) graph Laplacian of non-negative edge weights, so ``M``
-is a symmetric M-matrix, positive definite when ``c > 0``. This is the operator
-``P = W_H + W_L^½ (−L) W_L^½`` that preconditions the contraction's normal equations
-(:func:`jaxskel.contraction.step`), whose condition number grows like ``W_L λ_max / W_H``.
+is a symmetric M-matrix, positive definite when ``c > 0``. This is the form of
+``W_H + W_L^½ (−L) W_L^½``, whose square preconditions the contraction's normal equations
+(:func:`jaxskel.contraction.step`) and whose condition number grows like ``W_L λ_max / W_H``.
 
 The split follows the rest of the package:
 
@@ -27,8 +27,9 @@ correction is over-corrected by ``alpha`` (the usual remedy for plain aggregatio
 piecewise-constant coarse space underestimates smooth errors' energy). Smoothing is
 Jacobi-preconditioned Chebyshev, the same polynomial before and after the coarse correction.
 Measured on cotangent Laplacians with ``c = 10⁻³·mean diagonal`` (condition ~10³), CG reaches
-10⁻⁸ in about 13–26 W-cycle iterations from 2.5k to 1M vertices, where the V-cycle's count grows
-with the number of levels (26 → 49) and Jacobi-CG needs 100–400.
+10⁻⁸ in 13–26 W-cycle iterations from 2.5k to 1M vertices (22 → 26 on torus grids from 10k to
+1M), where the V-cycle's count grows with the number of levels (28 → 44) and Jacobi-CG needs
+100–400.
 
 Why the cycle is SPD. Write ``μ(B)`` for the spectrum of ``B A`` at a level. The smoother's error
 propagation ``S = I − q(D⁻¹A)D⁻¹A`` has eigenvalues in ``(−1, 1)``, since the Chebyshev interval

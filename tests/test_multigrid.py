@@ -13,6 +13,7 @@ import trimesh
 import jaxskel
 from jaxskel import laplacian as lap
 from jaxskel import multigrid as mg
+from jaxskel.contraction import size_bucket
 from jaxskel.errors import InputError
 from jaxskel.solve import spd_solve
 
@@ -21,21 +22,25 @@ _weights = jax.jit(lap.cotangent_weights)
 
 
 class Case:
-    """A mesh graph with its neighbourhoods, cotangent weights and hierarchy."""
+    """A mesh graph with its neighbourhoods, cotangent weights and hierarchy. ``padded``: rows
+    and slots padded, and the hierarchy bucketed, as the contraction pads them."""
 
-    def __init__(self, mesh, **build):
-        self.graph = jaxskel.load(mesh)
-        self.nb = lap.from_graph(self.graph)
-        self.w = _weights(jnp.asarray(self.graph.positions), self.nb)
-        self.h = mg.build_hierarchy(self.graph.ring, self.graph.ring_mask, **build)
-        self.n = self.graph.n
-        self.mean_diag = float(jnp.mean(jnp.sum(self.w, axis=1)))
+    def __init__(self, mesh, padded=False):
+        g = self.graph = jaxskel.load(mesh)
+        self.n = size_bucket(g.n) if padded else g.n
+        self.nb = lap.from_graph(g, self.n, 8 if padded else None)
+        self.w = _weights(jnp.zeros((self.n, 3)).at[: g.n].set(g.positions), self.nb)
+        self.h = mg.build_hierarchy(self.nb.ring, self.nb.ring_mask,
+                                    bucket=size_bucket if padded else None)
+        self.mean_diag = float(jnp.mean(jnp.sum(self.w[: g.n], axis=1)))
 
 
 @functools.cache
 def case(name: str) -> Case:
-    if name.startswith("ico"):
-        return Case(trimesh.creation.icosphere(subdivisions=int(name[3:])))
+    if name == "ico4":  # 2562 vertices in 3072 rows: 510 isolated padding rows
+        return Case(trimesh.creation.icosphere(subdivisions=4), padded=True)
+    if name == "ico6":
+        return Case(trimesh.creation.icosphere(subdivisions=6))
     assert name == "torus"
     return Case(trimesh.creation.torus(1.0, 0.3, major_sections=64, minor_sections=32))
 
@@ -100,35 +105,40 @@ def _level_dense(lv: mg.Levels, lvl: int):
 # --- host: hierarchy ---------------------------------------------------------------------------
 @pytest.mark.parametrize("name", ["ico4", "torus"])
 def test_hierarchy_is_consistent(name):
-    cs = case(name)
-    h = cs.h
+    h = case(name).h
     n_levels = len(h.agg)
     assert n_levels >= 2 and h.nbr[-1].shape[0] <= 256
-    for lvl in range(n_levels):
+    live = np.ones(h.nbr[0].shape[0], bool)  # nodes that stand for input rows
+    for lvl in range(n_levels + 1):
+        # neighbour tables list every edge once in each direction; padding edges are inert
+        nbr, ne, e = np.asarray(h.nbr[lvl]), np.asarray(h.nbr_edge[lvl]), np.asarray(h.edges[lvl])
+        i, k = np.nonzero(ne < len(e))
+        used = np.unique(ne[i, k])
+        assert np.all(e[used, 0] < e[used, 1])
+        np.testing.assert_array_equal(np.sort(np.c_[i, nbr[i, k]], axis=1), e[ne[i, k]])
+        assert len(i) == 2 * len(used)
+        assert np.all(live[i]) and np.all(e[np.setdiff1d(np.arange(len(e)), used)] == 0)
+        if lvl == n_levels:
+            break
         agg, members = np.asarray(h.agg[lvl]), np.asarray(h.members[lvl])
         nf, nc = len(agg), members.shape[0]
-        assert nf >= 3 * nc, "coarsening factor below 3"
-        np.testing.assert_array_equal(np.sort(np.unique(agg)), np.arange(nc))
-        # members lists exactly the nodes of each aggregate
+        # members lists exactly the live nodes of each aggregate
         i, k = np.nonzero(members < nf)
         np.testing.assert_array_equal(agg[members[i, k]], i)
-        assert np.sum(members < nf) == nf
+        np.testing.assert_array_equal(np.sort(members[i, k]), np.flatnonzero(live))
+        live_c = np.zeros(nc, bool)
+        live_c[i] = True
+        assert live.sum() >= 3 * live_c.sum(), "coarsening factor below 3"
         # each fine edge lands on the coarse edge joining its ends' aggregates, or inside one
-        fe, ce = np.asarray(h.edges[lvl]), np.asarray(h.edges[lvl + 1])
         em = np.asarray(h.edge_coarse[lvl])
-        ends = np.sort(agg[fe], axis=1)
-        inside = em == len(ce)
+        ce = np.asarray(h.edges[lvl + 1])
+        fe = e[used]
+        ends, emu = np.sort(agg[fe], axis=1), em[used]
+        inside = emu == len(ce)
         np.testing.assert_array_equal(ends[inside, 0], ends[inside, 1])
-        np.testing.assert_array_equal(ends[~inside], ce[em[~inside]])
-        assert len(np.unique(em[~inside])) == len(ce)  # every coarse edge has a fine edge
-    for lvl in range(n_levels + 1):  # neighbour tables match the edge lists, both directions
-        nbr, ne = np.asarray(h.nbr[lvl]), np.asarray(h.nbr_edge[lvl])
-        e = np.asarray(h.edges[lvl])
-        assert np.all(e[:, 0] < e[:, 1])
-        i, k = np.nonzero(ne < len(e))
-        pairs = np.sort(np.c_[i, nbr[i, k]], axis=1)
-        np.testing.assert_array_equal(pairs, e[ne[i, k]])
-        assert len(i) == 2 * len(e)
+        np.testing.assert_array_equal(ends[~inside], ce[emu[~inside]])
+        assert np.all(np.delete(em, used) == len(ce))  # padding edges add nowhere
+        live = live_c
 
 
 def test_hierarchy_is_deterministic():
@@ -143,28 +153,18 @@ def test_hierarchy_is_deterministic():
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-def test_bucketed_hierarchy_shares_shapes_and_gives_the_same_cycle():
-    from jaxskel.contraction import size_bucket
-
-    def padded(mesh):
-        g = jaxskel.load(mesh)
-        nb = lap.from_graph(g, size_bucket(g.n), 8)
-        return g, nb, mg.build_hierarchy(nb.ring, nb.ring_mask, bucket=size_bucket)
-
-    g, nb, h = padded(trimesh.creation.icosphere(subdivisions=4))  # 2562 vertices
-    _, _, h2 = padded(trimesh.creation.torus(1.0, 0.3, major_sections=64, minor_sections=44))
-    shapes = [[a.shape for a in jax.tree_util.tree_leaves(t)] for t in (h, h2)]
-    assert shapes[0] == shapes[1] and nb.ring.shape[0] == 3072
-    assert h.nbr[1].shape[0] > len(np.unique(np.asarray(h.agg[0])))  # coarse nodes padded
-    # Same levels as the unpadded hierarchy: the padding is inert.
-    h0 = mg.build_hierarchy(nb.ring, nb.ring_mask)
-    assert len(h0.agg) == len(h.agg)
-    w = _weights(jnp.zeros((3072, 3)).at[: g.n].set(g.positions), nb)
-    c = jnp.full(3072, 1e-3 * float(jnp.mean(jnp.sum(w, 1))))
-    r = _rhs(3072)
-    z = np.asarray(_cycle(h, w, c, r))
-    np.testing.assert_allclose(z, np.asarray(_cycle(h0, w, c, r)), rtol=1e-10,
-                               atol=1e-12 * np.abs(z).max())
+def test_bucketed_hierarchies_share_shapes():
+    # Two meshes in one size bucket (2562 and 2816 vertices, both valence 6) compile once.
+    h = case("ico4").h
+    other = Case(trimesh.creation.torus(1.0, 0.3, major_sections=64, minor_sections=44),
+                 padded=True)
+    assert case("ico4").n == other.n == 3072
+    shapes = [[a.shape for a in jax.tree_util.tree_leaves(t)] for t in (h, other.h)]
+    assert shapes[0] == shapes[1]
+    # the coarse levels are padded, and keep the unbucketed hierarchy's depth
+    assert h.nbr[1].shape[0] > len(np.unique(np.asarray(h.agg[0])))
+    assert len(mg.build_hierarchy(case("ico4").nb.ring, case("ico4").nb.ring_mask).agg) == len(
+        h.agg)
 
 
 def test_bad_input_raises():
@@ -187,12 +187,14 @@ def test_setup_is_galerkin():
     np.testing.assert_allclose(_level_dense(lv, 0), A, atol=1e-12 * np.abs(A).max())
     for lvl, agg in enumerate(cs.h.agg):
         agg = np.asarray(agg)
-        P = np.zeros((len(agg), agg.max() + 1))
+        P = np.zeros((len(agg), cs.h.nbr[lvl + 1].shape[0]))
         P[np.arange(len(agg)), agg] = 1.0
         A = P.T @ A @ P
         np.testing.assert_allclose(_level_dense(lv, lvl + 1), A, atol=1e-10 * np.abs(A).max())
-    inv = np.asarray(lv.coarse_inverse)
-    np.testing.assert_allclose(inv @ A, np.eye(len(A)), atol=1e-8)
+    live = np.flatnonzero(np.diag(A) > 0)  # bucket padding leaves empty coarse rows
+    assert len(live) < len(A)
+    inv = np.asarray(lv.coarse_inverse)[np.ix_(live, live)]
+    np.testing.assert_allclose(inv @ A[np.ix_(live, live)], np.eye(len(live)), atol=1e-8)
 
 
 def _pcg(A, B, b, tol, maxiter):
@@ -220,7 +222,7 @@ def test_cycle_is_spd_on_components_and_padded_rows():
     t = s.copy()
     t.apply_translation([10.0, 0.0, 0.0])
     g = jaxskel.load(trimesh.util.concatenate([s, t]))
-    assert g.report.get("components", 2) == 2 and len(g.bridges) == 0
+    assert g.report["components"] == 2 and len(g.bridges) == 0
     n, N = g.n, g.n + 60
     nb = lap.from_graph(g, N, g.ring.shape[1] + 2)
     h = mg.build_hierarchy(nb.ring, nb.ring_mask, coarsest=16)
