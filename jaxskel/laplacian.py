@@ -47,8 +47,8 @@ def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None) -> Nei
     ring[:n, :R] = graph.ring
     ring_mask = np.zeros((n_pad, r_pad), bool)
     ring_mask[:n, :R] = graph.ring_mask
-    opposite = np.repeat(ring[:, :, None], P, axis=2)
-    opposite[:] = np.arange(n_pad, dtype=np.int32)[:, None, None]
+    opposite = np.broadcast_to(np.arange(n_pad, dtype=np.int32)[:, None, None],
+                               (n_pad, r_pad, P)).copy()
     opposite[:n, :R] = graph.opposite
     opposite_mask = np.zeros((n_pad, r_pad, P), bool)
     opposite_mask[:n, :R] = graph.opposite_mask
