@@ -67,11 +67,11 @@ def figures():
             for f in jaxskel.shapes.figures()]
 
 
-def run_jaxskel(vertices, faces):
+def run_jaxskel(vertices, faces, params=None):
     t = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        s = jaxskel.skeletonize((vertices, faces))
+        s = jaxskel.skeletonize((vertices, faces), params)
     return {"nodes": s.nodes, "edges": s.edges, "vertex_node": s.vertex_node,
             "seconds": time.perf_counter() - t,
             "iterations": s.diagnostics["contraction_iterations"],
@@ -97,13 +97,17 @@ def main(argv=None) -> int:
     ap.add_argument("--max-vertices", type=int, default=15000)
     ap.add_argument("--only", default="", help="comma-separated substrings of mesh labels")
     ap.add_argument("--json", help="write all rows to this file")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="a jaxskel ContractionParams field (repeatable), e.g. wl0=0.2")
     args = ap.parse_args(argv)
+    params = jaxskel.ContractionParams(**{k: type(getattr(jaxskel.ContractionParams(), k))(v)
+                                          for k, v in (a.split("=", 1) for a in args.param)})
 
     cases = closed_meshes(args.max_vertices) + figures()
     if args.only:
         keys = args.only.split(",")
         cases = [c for c in cases if any(k in c[0] for k in keys)]
-    runners = [("jaxskel", run_jaxskel)]
+    runners = [("jaxskel", lambda v, f: run_jaxskel(v, f, params))]
     if not args.no_cgal:
         runners.append(("cgal", peers.run_cgal))
     if not args.no_skeletor:

@@ -43,3 +43,14 @@ WH_CAP = 1e4
 TWIG_RELATIVE = 1.6
 #: Nodes closer than this fraction of their radius are merged.
 MERGE_RELATIVE = 0.25
+#: Containment (curve.contain): mesh vertices tried per outside point, and rounds of edge
+#: splitting. Eight candidates almost always include one whose inward chord is a full
+#: cross-section; four rounds let a chord bend around a corner at up to 16 new nodes.
+CONTAIN_CANDIDATES = 8
+CONTAIN_ROUNDS = 4
+#: Sample spacing of the containment check along edges, relative to the bounding-box diagonal
+#: (half the spacing of the inside-fraction figure, so what it scores has been checked).
+CONTAIN_SPACING = 0.005
+#: Iterations of the ray-based cross-section centring (curve.centre_in_sections); each moves a
+#: node at most half its radius, and two or three reach the centre of a round section.
+SECTION_ITERATIONS = 6

@@ -221,7 +221,8 @@ def segment_skeleton(skel: Skeleton, points: np.ndarray, inside=None,
     return out
 
 
-__all__ = ["merge_close", "prune_twigs", "segment_skeleton", "trace_segments"]
+__all__ = ["centre_in_sections", "contain", "densify", "inward_midpoints", "merge_close",
+           "prune_twigs", "recentre", "segment_skeleton", "trace_segments"]
 
 
 def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
@@ -331,10 +332,16 @@ def densify(skel: Skeleton, points: np.ndarray, relative: float = 1.0) -> Skelet
         edges += list(zip(ids[:-1], ids[1:], strict=True))
     if k == len(skel.nodes):
         return skel
-    all_nodes = np.concatenate(nodes)
-    e = np.array(edges, dtype=np.int64)
-    # Same segments as before, now finer: a vertex's new node is the nearest along its segment.
-    tmp = Skeleton.from_graph(all_nodes, e, skel.vertex_node, points, root=skel.root)
+    return _regrid(skel, np.concatenate(nodes), np.array(edges, dtype=np.int64), points)
+
+
+def _regrid(skel: Skeleton, all_nodes: np.ndarray, edges: np.ndarray, points: np.ndarray,
+            root: int | None = None) -> Skeleton:
+    """The skeleton on nodes ``all_nodes`` (``skel.nodes`` first, then nodes inserted into its
+    edges), each input vertex moved to the node nearest, by arc length, to its projection on its
+    segment: the segments are the same as before, only finer."""
+    root = skel.root if root is None else root
+    tmp = Skeleton.from_graph(all_nodes, edges, skel.vertex_node, points, root=root)
     vertex_node = skel.vertex_node.copy()
     order = np.argsort(tmp.vertex_segment, kind="stable")
     starts = np.searchsorted(tmp.vertex_segment[order], np.arange(len(tmp.segments) + 1))
@@ -346,4 +353,239 @@ def densify(skel: Skeleton, points: np.ndarray, relative: float = 1.0) -> Skelet
         arc = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
         pos = tmp.vertex_t[vs] * arc[-1]
         vertex_node[vs] = seg[np.abs(pos[:, None] - arc[None, :]).argmin(axis=1)]
-    return Skeleton.from_graph(all_nodes, e, vertex_node, points, root=skel.root)
+    return Skeleton.from_graph(all_nodes, edges, vertex_node, points, root=root)
+
+
+def inward_midpoints(query: np.ndarray, vertices: np.ndarray, normals: np.ndarray, tree,
+                     kdtree, k: int = C.CONTAIN_CANDIDATES) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate points inside a closed mesh near each query: midpoints of inward chords.
+
+    For each of the ``k`` mesh vertices nearest to a query, a ray leaves the vertex along its
+    inward normal; the midpoint of the chord to the first face it hits lies inside the model,
+    halfway through it (a point of an inscribed segment, near the medial surface). Candidates
+    are sorted by distance to the query; the winding number confirms which lie inside.
+
+    Parameters
+    ----------
+    query : (m, 3)
+    vertices, normals : (n, 3)
+        Mesh vertices and unit *inward* vertex normals.
+    tree : :class:`jaxskel.bvh.FaceTree`
+    kdtree : scipy.spatial.cKDTree over ``vertices``
+
+    Returns
+    -------
+    candidates : (m, k, 3)
+        Nearest first.
+    ok : (m, k) bool
+        Whether each candidate is inside.
+    """
+    m = len(query)
+    k = min(k, len(vertices))
+    if m == 0:
+        return np.zeros((0, k, 3)), np.zeros((0, k), dtype=bool)
+    _, nearest = kdtree.query(query, k=k)
+    nearest = nearest.reshape(m, k).ravel()
+    start = vertices[nearest]
+    direction = normals[nearest]
+    # Start a hair inside so that the faces at the vertex itself are not the first hit.
+    nudge = 1e-9 * tree.diagonal
+    t, _ = tree.first_hit(start + nudge * direction, direction, np.full(len(start), np.inf))
+    hit = np.isfinite(t)
+    mid = start + (0.5 * np.where(hit, t, 0.0) + nudge)[:, None] * direction
+    ok = hit.copy()
+    ok[hit] = tree.inside(mid[hit])
+    gap = np.linalg.norm(mid - np.repeat(query, k, axis=0), axis=1).reshape(m, k)
+    order = np.argsort(np.where(ok.reshape(m, k), gap, np.inf), axis=1, kind="stable")
+    rows = np.arange(m)[:, None]
+    return mid.reshape(m, k, 3)[rows, order], ok.reshape(m, k)[rows, order]
+
+
+def _best_inside(query, ends, vertices, normals, tree, kd, samples: int = 8) -> np.ndarray:
+    """For each query (m, 3) with its edge's two end nodes ``ends`` (m, 2, 3): the inward-chord
+    candidate whose two half-edges to the ends stay inside the most (ties: the nearest); the
+    query itself where no candidate is inside."""
+    cand, ok = inward_midpoints(query, vertices, normals, tree, kd)
+    m, k = ok.shape
+    if m == 0:
+        return query.copy()
+    u = (np.arange(samples) + 0.5) / samples
+    # (m, k, 2·samples, 3): points along both half-edges of every candidate.
+    pts = np.concatenate([end[:, None, None] + u[None, None, :, None]
+                          * (cand[:, :, None] - end[:, None, None])
+                          for end in (ends[:, 0], ends[:, 1])], axis=2)
+    score = tree.inside(pts.reshape(-1, 3)).reshape(m, k, -1).mean(axis=2)
+    score = np.where(ok, score, -1.0)
+    best = np.argmax(score - 1e-3 * np.arange(k)[None, :], axis=1)
+    found = ok[np.arange(m), best]
+    return np.where(found[:, None], cand[np.arange(m), best], query)
+
+
+def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: np.ndarray,
+            tree, spacing: float, rounds: int = C.CONTAIN_ROUNDS) -> tuple[Skeleton, dict]:
+    """Bring a skeleton of a closed mesh inside it: nodes, then edges.
+
+    A node outside the model moves to the nearest inward-chord midpoint
+    (:func:`inward_midpoints`). An edge whose samples, ``spacing`` apart, leave the model is
+    split at its middle outside sample, and the new node moves to the inward-chord midpoint near
+    it from which both halves of the edge stay inside the most; this repeats
+    for up to ``rounds`` rounds, so a chord that cuts a concave corner (where a limb meets the
+    body, or a bent thin limb) bends around it. Vertices are then re-mapped along the finer
+    segments.
+
+    Seed §3.1 asks that the segments of the skeleton stay inside the model; Au et al. leave the
+    nodes where the contraction put them, which for a body that contracted into a sheet can be
+    on the surface (the sheet's rim).
+
+    Parameters
+    ----------
+    skel : Skeleton
+    points : (N, 3)
+        The input vertices (for the vertex mapping).
+    vertices, normals : (n, 3)
+        Closed mesh vertices and unit inward vertex normals, in the skeleton's units.
+    tree : :class:`jaxskel.bvh.FaceTree` over that mesh
+    spacing : float
+        Sample spacing along edges (a length in the skeleton's units).
+
+    Returns
+    -------
+    skeleton : Skeleton
+    info : dict
+        ``moved_nodes`` and ``split_edges`` counts.
+    """
+    from scipy.spatial import cKDTree
+
+    from .quality import sample_edges
+
+    kd = cKDTree(vertices)
+    nodes = skel.nodes.copy()
+    out = ~tree.inside(nodes)
+    cand, ok = inward_midpoints(nodes[out], vertices, normals, tree, kd)
+    nodes[out] = np.where(ok[:, :1], cand[:, 0], nodes[out])
+    edges = skel.edges.copy()
+    k0 = len(nodes)
+    split = 0
+    for _ in range(rounds):
+        if len(edges) == 0:
+            break
+        samples, edge_index, _ = sample_edges(nodes, edges, spacing)
+        bad = ~tree.inside(samples)
+        if not bad.any():
+            break
+        # The middle outside sample of each edge that leaves the model.
+        e_bad = edge_index[bad]
+        first = np.searchsorted(e_bad, np.unique(e_bad))
+        count = np.diff(np.append(first, len(e_bad)))
+        pick = np.flatnonzero(bad)[first + count // 2]
+        which = edge_index[pick]
+        new = _best_inside(samples[pick], nodes[edges[which]], vertices, normals, tree, kd)
+        ids = len(nodes) + np.arange(len(which))
+        nodes = np.concatenate([nodes, new])
+        keep = np.ones(len(edges), bool)
+        keep[which] = False
+        edges = np.concatenate([edges[keep], np.stack([edges[which, 0], ids], 1),
+                                np.stack([ids, edges[which, 1]], 1)])
+        split += len(which)
+    info = {"moved_nodes": int(out.sum()), "split_edges": split}
+    if not out.any() and len(nodes) == k0:
+        return skel, info
+    base = Skeleton.from_graph(nodes[:k0], skel.edges, skel.vertex_node, points, root=skel.root)
+    return _regrid(base, nodes, edges, points), info
+
+
+def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 4,
+                       iterations: int = C.SECTION_ITERATIONS) -> tuple[Skeleton, int]:
+    """Centre chain nodes between the walls of their perpendicular cross-section.
+
+    At an interior node of a segment, away from junctions, ``n_pairs`` pairs of opposite rays
+    are cast in the plane perpendicular to the local tangent (the chord between its neighbours).
+    With hit distances ``d±_k`` along ``±u_k`` the node is off-centre by ``(d+_k − d−_k)/2``
+    along each ``u_k``; the shift that fits these in least squares, ``(2/n) Σ_k
+    (d+_k − d−_k)/2 · u_k`` for evenly spaced ``u_k``, moves it, capped at half its radius per
+    iteration and kept only where it makes the section more symmetric (the mean asymmetry
+    ``|d+ − d−| / (d+ + d−)`` over the pairs drops) and the node stays inside; a rejected move is
+    retried at half the step. A leaf's tangent points to its
+    neighbour. Junctions and nodes closer to a junction than their radius do not move: there the
+    cross-section is not a tube's.
+
+    This is the centring that the SDF term of the seed (§3.3, eq. 7) and the medial velocity of
+    mean-curvature-flow skeletons perform during the flow; here it is done once on the
+    skeleton, whose nodes are few, so blobby parts that contracted lopsidedly end centred.
+
+    Parameters
+    ----------
+    skel : Skeleton
+    tree : :class:`jaxskel.bvh.FaceTree` of the closed mesh, in the skeleton's units
+    points : (N, 3)
+        The input vertices (the vertex mapping is unchanged).
+
+    Returns
+    -------
+    skeleton : Skeleton
+    moved : int
+        Number of nodes that moved.
+    """
+    from scipy.spatial import cKDTree
+
+    from .quality import _perpendicular_basis
+
+    nodes = skel.nodes.copy()
+    deg = skel.degree
+    e = skel.edges
+    if len(e) == 0:
+        return skel, 0
+    # The two neighbours of each degree-2 node; a leaf uses itself and its one neighbour.
+    half = np.concatenate([e, e[:, ::-1]])
+    half = half[np.argsort(half[:, 0], kind="stable")]
+    first = np.searchsorted(half[:, 0], np.arange(len(nodes)))
+    mid = np.flatnonzero((deg == 1) | (deg == 2))
+    prev_ = half[first[mid], 1]
+    next_ = np.where(deg[mid] == 2, half[np.minimum(first[mid] + 1, len(half) - 1), 1], mid)
+    junctions = np.flatnonzero(deg >= 3)
+    if len(junctions):
+        gap, _ = cKDTree(skel.nodes[junctions]).query(skel.nodes[mid])
+        far = gap > skel.radii[mid]
+        mid, prev_, next_ = mid[far], prev_[far], next_[far]
+    moved = np.zeros(len(nodes), bool)
+    angle = np.pi * np.arange(n_pairs) / n_pairs
+
+    def cast(x, dirs):
+        """Hit distances (m, 2, n_pairs) of the ray pairs ±dirs from x, their asymmetry (m,)
+        (inf where a ray misses) and the least-squares centring shift (m, 3)."""
+        both = np.concatenate([dirs, -dirs], axis=1).reshape(-1, 3)
+        origin = np.repeat(x, 2 * n_pairs, axis=0)
+        d = tree.first_hit(origin, both, np.full(len(origin), np.inf))[0]
+        d = d.reshape(len(x), 2, n_pairs)
+        hit = np.isfinite(d).all(axis=(1, 2))
+        dd = np.where(hit[:, None, None], d, 1.0)
+        ratio = np.abs(dd[:, 0] - dd[:, 1]) / (dd[:, 0] + dd[:, 1])
+        asym = np.where(hit, ratio.mean(axis=1), np.inf)
+        shift = (2.0 / n_pairs) * np.einsum("mk,mkd->md", 0.5 * (dd[:, 0] - dd[:, 1]), dirs)
+        return asym, np.where(hit[:, None], shift, 0.0)
+
+    step = np.ones(len(mid))
+    for _ in range(iterations):
+        if len(mid) == 0:
+            break
+        t = nodes[next_] - nodes[prev_]
+        tn = np.linalg.norm(t, axis=1)
+        t = t / np.where(tn > 0, tn, 1.0)[:, None]
+        u, w = _perpendicular_basis(t)
+        dirs = np.cos(angle)[None, :, None] * u[:, None] + np.sin(angle)[None, :, None] * w[:, None]
+        asym, shift = cast(nodes[mid], dirs)
+        cap = 0.5 * skel.radii[mid]
+        size = np.linalg.norm(shift, axis=1)
+        shift *= (step * np.minimum(1.0, cap / np.maximum(size, 1e-300)))[:, None]
+        target = nodes[mid] + shift
+        # Keep a move only where it makes the section more symmetric (a non-convex section can
+        # send the fit the wrong way) and stays inside; otherwise try half the step next time.
+        after, _ = cast(target, dirs)
+        accept = (tn > 0) & np.isfinite(asym) & (after < asym) & tree.inside(target)
+        nodes[mid[accept]] = target[accept]
+        moved[mid[accept]] = True
+        step = np.where(accept, step, 0.5 * step)
+    if not moved.any():
+        return skel, 0
+    out = Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root)
+    return out, int(moved.sum())

@@ -73,16 +73,20 @@ def read_mesh(source, name: str = "jaxskel.load") -> tuple[np.ndarray, np.ndarra
         vertices, faces = _from_trimesh(obj, f"{name}({str(path)!r})")
     elif isinstance(source, (trimesh.Trimesh, trimesh.Scene, trimesh.PointCloud)):
         vertices, faces = _from_trimesh(source, name)
-    elif isinstance(source, (tuple, list)) and len(source) == 2:
-        vertices = np.asarray(source[0], dtype=np.float64)
-        faces = np.asarray(source[1])
+    elif isinstance(source, (tuple, list)) and len(source) == 2 or (
+            hasattr(source, "vertices") and hasattr(source, "faces")):
+        # (vertices, faces), or any object carrying both (a jaxskel.shapes.Figure, ...).
+        pair = (source.vertices, source.faces) if hasattr(source, "faces") else source
+        vertices = np.asarray(pair[0], dtype=np.float64)
+        faces = np.asarray(pair[1])
         if faces.size and not np.issubdtype(faces.dtype, np.integer):
             if not np.all(np.isfinite(faces)) or np.any(faces != np.round(faces)):
                 raise InputError(f"{name}: face indices must be integers.")
         faces = faces.astype(np.int64)
     else:
         raise InputError(
-            f"{name}: expected a path, a trimesh.Trimesh or (vertices, faces), "
+            f"{name}: expected a path, a trimesh.Trimesh, (vertices, faces) or an object with "
+            "`vertices` and `faces`, "
             f"not {type(source).__name__}."
         )
     return validate(vertices, faces, name)

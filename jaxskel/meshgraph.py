@@ -13,6 +13,7 @@ between components have no opposites and a constant ``ring_bias``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -87,6 +88,38 @@ class MeshGraph:
     def to_input_units(self, points: np.ndarray) -> np.ndarray:
         """Map ``(..., 3)`` normalised coordinates back to the input's units."""
         return np.asarray(points) * self.scale + self.center
+
+    @property
+    def diagonal(self) -> float:
+        """Bounding-box diagonal in the input's units."""
+        v = self.vertices
+        return float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+
+    @cached_property
+    def _tree(self):
+        from .bvh import FaceTree
+
+        return FaceTree(self.vertices, self.faces)
+
+    def face_tree(self):
+        """The :class:`jaxskel.bvh.FaceTree` of the faces, in the input's units (built once)."""
+        return self._tree
+
+    def inward_normals(self) -> np.ndarray:
+        """(n, 3) unit area-weighted vertex normals pointing into the model, in the input's frame.
+
+        "Into" is decided by the sign of the enclosed volume, so a closed mesh stored with
+        inward-facing triangles gets the same normals as its outward-facing copy.
+        """
+        v, f = self.positions, self.faces
+        fn = 0.5 * np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        vn = np.zeros_like(v)
+        for c in range(3):
+            np.add.at(vn, f[:, c], fn)
+        volume = np.einsum("ij,ij->", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])) / 6.0
+        vn *= -1.0 if volume >= 0 else 1.0
+        norm = np.linalg.norm(vn, axis=1, keepdims=True)
+        return np.where(norm > 0, vn / np.where(norm > 0, norm, 1.0), 0.0)
 
     def edges(self) -> np.ndarray:
         """(E, 2) int64 unique undirected edges of the neighbourhood graph (faces and bridges)."""

@@ -11,8 +11,17 @@ from dataclasses import dataclass
 import jax
 import numpy as np
 
+from . import constants as C
 from .contraction import REASONS, ContractionParams, contract
-from .curve import densify, merge_close, prune_twigs, recentre, segment_skeleton
+from .curve import (
+    centre_in_sections,
+    contain,
+    densify,
+    merge_close,
+    prune_twigs,
+    recentre,
+    segment_skeleton,
+)
 from .meshgraph import MeshGraph, load
 from .simplify import collapse, refine_embedding
 from .skeleton import Skeleton
@@ -67,14 +76,17 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple
     area = np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=graph.n)
     centred = recentre(skel, points, weights=area[graph.vertex_of_input], smoothing=0.5)
     if graph.report.get("closed"):
+        tree = graph.face_tree()
         # Keep a centred node only where it stays inside the model.
-        from .quality import inside
-
-        ok = inside(graph.vertices, graph.faces, centred.nodes)
-        moved = ok | ~inside(graph.vertices, graph.faces, skel.nodes)
+        ok = tree.inside(centred.nodes)
+        moved = ok | ~tree.inside(skel.nodes)
         nodes = np.where(moved[:, None], centred.nodes, skel.nodes)
         centred = Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root)
         info["recentred_nodes"] = int(moved.sum())
+        centred, info["section_centred_nodes"] = centre_in_sections(centred, tree, points)
+        centred, contained = contain(centred, points, graph.vertices, graph.inward_normals(), tree,
+                                     C.CONTAIN_SPACING * graph.diagonal)
+        info.update(contained)
     info["nodes"] = len(nodes_in)
     return centred, info
 
@@ -133,11 +145,8 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
     timings["skeleton"] = time.perf_counter() - t
     if segments:
         t = time.perf_counter()
-        from .quality import inside
-
-        verts, faces = graph.vertices, graph.faces
         skel = segment_skeleton(skel, graph.input_vertices,
-                                inside=(lambda q: inside(verts, faces, q))
+                                inside=graph.face_tree().inside
                                 if graph.report.get("closed") else None)
         timings["segments"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0

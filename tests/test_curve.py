@@ -82,3 +82,92 @@ def test_densify_and_segment_skeleton_on_a_bent_tube():
     # Back to ends plus the bend: 3 nodes (the corner is a bend beyond tolerance).
     assert len(seg.nodes) == 3
     assert len(seg.vertex_node) == len(pts) and seg.vertex_node.max() < 3
+
+
+def _bent_tube():
+    """A closed L-shaped tube (two capsules of radius 0.25 meeting at a right angle)."""
+    from jaxskel import shapes
+
+    def sdf(p):
+        a = shapes.capsule_sdf(p, [0, 0, 0], [2, 0, 0], 0.25)
+        b = shapes.capsule_sdf(p, [2, 0, 0], [2, 2, 0], 0.25)
+        return np.minimum(a, b)
+
+    return shapes.implicit_mesh(sdf, [-0.5, -0.5, -0.5], [2.5, 2.5, 0.5], 48)
+
+
+def test_contain_brings_a_corner_cutting_chord_and_an_outside_node_inside():
+    import jaxskel
+    from jaxskel.curve import contain
+    from jaxskel.quality import inside_fraction
+
+    v, f = _bent_tube()
+    g = jaxskel.load((v, f))
+    # A skeleton that cuts the corner: 0 → 2 directly, and node 1 pushed off the surface.
+    nodes = np.array([[0.0, 0, 0], [1.6, 1.2, 0.6], [2.0, 2.0, 0.0]])
+    edges = np.array([[0, 1], [1, 2], [0, 2]])[[0, 1]]
+    chord = np.array([[0, 2]])
+    assert inside_fraction(v, f, nodes, chord) < 0.9
+    vn = np.argmin(np.linalg.norm(v[:, None] - nodes[None], axis=2), axis=1)
+    skel = Skeleton.from_graph(nodes, edges, vn, v)
+    out, info = contain(skel, v, g.vertices, g.inward_normals(), g.face_tree(), 0.01 * g.diagonal)
+    assert info["moved_nodes"] == 1 and info["split_edges"] >= 1
+    assert inside_fraction(v, f, out.nodes, out.edges, spacing=0.005 * g.diagonal) == 1.0
+    # Ends stay, topology stays, every vertex is still mapped.
+    np.testing.assert_allclose(out.nodes[[0, 2]], nodes[[0, 2]])
+    assert len(out.leaves) == 2 and out.cycle_rank == 0
+    assert out.vertex_node.min() >= 0 and out.vertex_node.max() < len(out.nodes)
+    # The moved node sits inside, well away from the wall (near the middle of an inward chord).
+    moved = out.nodes[1]
+    wall = np.min(np.linalg.norm(v - moved, axis=1))
+    assert wall > 0.1
+
+
+def test_inward_midpoints_are_inside_and_central():
+    from scipy.spatial import cKDTree
+
+    import jaxskel
+    from jaxskel.curve import inward_midpoints
+
+    g = jaxskel.load(jaxskel.shapes.cylinder())
+    v = g.vertices
+    q = v[::97] * 1.3  # points outside, around the cylinder
+    cand, ok = inward_midpoints(q, v, g.inward_normals(), g.face_tree(), cKDTree(v))
+    assert ok[:, 0].all()
+    mid = cand[:, 0]
+    assert g.face_tree().inside(mid).all()
+    # Midpoints of inward chords of a cylinder lie near its axis (away from the caps).
+    fig = jaxskel.shapes.cylinder()
+    axis_dir = np.diff(fig.axes[0], axis=0)[0]
+    axis_dir /= np.linalg.norm(axis_dir)
+    rel = mid - fig.axes[0][0]
+    radial = np.linalg.norm(rel - (rel @ axis_dir)[:, None] * axis_dir, axis=1)
+    assert np.median(radial) < 0.1 * fig.axis_radii[0][0]
+
+
+def test_centre_in_sections_moves_an_offset_chain_onto_the_axis():
+    import jaxskel
+    from jaxskel.curve import centre_in_sections
+    from jaxskel.quality import axis_error, median_centredness
+
+    fig = jaxskel.shapes.cylinder()
+    g = jaxskel.load(fig)
+    v = g.vertices
+    a, b = fig.axes[0][0], fig.axes[0][-1]
+    r = float(fig.axis_radii[0][0])
+    axis = (b - a) / np.linalg.norm(b - a)
+    side = np.cross(axis, [0.3, 0.5, 0.8])
+    side /= np.linalg.norm(side)
+    # A chain parallel to the axis at 0.4 r from it, ends 1 r inside the caps.
+    t = np.linspace(r, np.linalg.norm(b - a) - r, 12)
+    nodes = a + t[:, None] * axis + 0.4 * r * side
+    edges = np.stack([np.arange(11), np.arange(1, 12)], 1)
+    vn = np.argmin(np.linalg.norm(v[:, None] - nodes[None], axis=2), axis=1)
+    skel = Skeleton.from_graph(nodes, edges, vn, v)
+    before = median_centredness(v, g.faces, nodes, edges)
+    out, moved = centre_in_sections(skel, g.face_tree(), v)
+    after = median_centredness(v, g.faces, out.nodes, out.edges)
+    assert moved == 12 and before > 0.2 and after < 0.05
+    assert np.median(axis_error(out.nodes, fig.axes, fig.axis_radii)) < 0.1
+    np.testing.assert_array_equal(out.vertex_node, skel.vertex_node)
+    assert g.face_tree().inside(out.nodes).all()
