@@ -54,3 +54,12 @@ CONTAIN_SPACING = 0.005
 #: Iterations of the ray-based cross-section centring (curve.centre_in_sections); each moves a
 #: node at most half its radius, and two or three reach the centre of a round section.
 SECTION_ITERATIONS = 6
+
+# --- shape diameter function (sdf.py) ------------------------------------------------------------
+#: Rays per vertex and full cone opening: Shapira et al. 2008's published defaults.
+SDF_RAYS = 30
+SDF_OPENING_DEGREES = 120.0
+#: Rings of rays around the cone axis (sdf.cone_directions): 30 rays give the axis and 5 rings
+#: of 5-6 rays at 12°, 24°, ... 60°. Measured: cylinder of radius r → 0.993·2r, sphere of radius R
+#: → 0.964·2R (4 rings: 0.998, 0.943; 7 rings: 1.002, 0.954).
+SDF_RINGS = 5

@@ -62,6 +62,11 @@ class ContractionParams:
     stall_ratio : float
         Stop (reason "stalled") when, from the fourth iteration on, the area ratio is above this
         multiple of the previous one.
+    wc : float
+        Weight ``W_C`` of the SDF centring term (seed eq. 6–7), in units of ``W_H⁰``: each
+        vertex is also pulled towards ``c_i = v_i − SDF_i/2 · n_i``, the point halfway through
+        the model behind it, fixed before the first iteration. 0 (the default) turns it off and
+        skips the SDF.
     cg_tol, cg_max_iterations : float, int
         Relative residual and iteration cap of each CG solve.
     cg_inner_iterations : int
@@ -72,6 +77,7 @@ class ContractionParams:
     wh0: float = 1.0
     sl: float = 2.0
     wh_exponent: float = 1.0
+    wc: float = 0.0
     max_iterations: int = _static(8)
     volume_ratio: float = _static(1e-5)
     area_ratio: float = _static(2e-3)
@@ -87,6 +93,8 @@ class ContractionParams:
             v = getattr(self, name)
             if isinstance(v, (int, float)) and not v > 0:
                 raise ValueError(f"ContractionParams.{name} must be > 0, got {v}.")
+        if isinstance(self.wc, (int, float)) and not self.wc >= 0:
+            raise ValueError(f"ContractionParams.wc must be >= 0, got {self.wc}.")
         if self.max_iterations < 1:
             raise ValueError("ContractionParams.max_iterations must be >= 1.")
 
@@ -150,10 +158,21 @@ def _bbox_diag(x, mask):
     return jnp.sqrt(jnp.sum((hi - lo) ** 2))
 
 
-def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams):
-    """One contraction solve (seed eq. 2). Returns ``(x′ (n, 3), SolveInfo)``."""
+def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams, wc=None, centres=None):
+    """One contraction solve (seed eq. 2, or eq. 6 with the centring term ``W_C (V′ − C)``).
+
+    x, centres : (n, 3); wl, wh, wc : (n,). Returns ``(x′ (n, 3), SolveInfo)``.
+    """
     w = lap.cotangent_weights(x, nb)
     wl2, wh2 = wl * wl, wh * wh
+    rhs = wh2[:, None] * x
+    if wc is not None:
+        wc2 = wc * wc
+        rhs = rhs + wc2[:, None] * centres
+        wh2 = wh2 + wc2
+        # The diagonal of the normal equations is now W_H² + W_C²; the preconditioner below
+        # uses its square root in place of W_H.
+        wh = jnp.sqrt(wh2)
 
     def matvec(v):
         return lap.apply_transpose(w, nb, wl2[:, None] * lap.apply(w, nb, v)) + wh2[:, None] * v
@@ -174,11 +193,11 @@ def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams):
         half = fixed_pcg(p_matvec, r, p_inv_diag, p.cg_inner_iterations)
         return fixed_pcg(p_matvec, half, p_inv_diag, p.cg_inner_iterations)
 
-    return spd_solve(matvec, wh2[:, None] * x, x, precond, tol=p.cg_tol,
-                     maxiter=p.cg_max_iterations)
+    return spd_solve(matvec, rhs, x, precond, tol=p.cg_tol, maxiter=p.cg_max_iterations)
 
 
-def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: ContractionParams):
+def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, centres,
+              p: ContractionParams):
     vmask = nb.vertex_mask
     area0 = lap.one_ring_areas(x0, nb)
     total0 = jnp.sum(area0)
@@ -189,11 +208,12 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
     wl = jnp.where(vmask, wl_init, 0.0)
     wh = jnp.full_like(area0, 1.0) * p.wh0
     vol0 = jnp.abs(_volume(x0, faces, face_mask))
+    wc = None if centres is None else jnp.where(vmask, p.wc * p.wh0, 0.0)
     diag0 = _bbox_diag(x0, vmask)
 
     def body(carry, _):
         x, wl, wh, done, reason, it, prev_ratio = carry
-        x_new, info = step(x, wl, wh, nb, p)
+        x_new, info = step(x, wl, wh, nb, p, wc, centres)
         area = lap.one_ring_areas(x_new, nb)
         ratio = jnp.sum(area) / total0
         vratio = jnp.where(closed, jnp.abs(_volume(x_new, faces, face_mask)) / vol0, 1.0)
@@ -239,8 +259,8 @@ def size_bucket(n: int) -> int:
     return ((n + p - 1) // p) * p
 
 
-def contract(graph, params: ContractionParams | None = None, *, positions=None, jit: bool = True,
-             pad: bool = True) -> ContractionResult:
+def contract(graph, params: ContractionParams | None = None, *, positions=None, centres=None,
+             jit: bool = True, pad: bool = True) -> ContractionResult:
     """Contract a mesh graph towards its curve skeleton.
 
     Parameters
@@ -251,6 +271,9 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     positions : (n, 3) array, optional
         Start positions in the graph's *normalised* frame (default ``graph.positions``); a JAX
         array here is differentiable.
+    centres : (n, 3) array, optional
+        Targets ``C`` of the centring term in the normalised frame, used when ``params.wc`` is
+        not 0; by default ``v − SDF/2 · n`` from :func:`jaxskel.sdf.graph_sdf`.
     jit : bool
         Run compiled (default) or op by op (for debugging; same result).
     pad : bool
@@ -288,14 +311,22 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     face_mask = np.zeros(f_pad, bool)
     face_mask[: len(f)] = True
     closed = bool(graph.report.get("closed", False))
+    c_pad = None
+    if isinstance(p.wc, jax.core.Tracer) or p.wc != 0:
+        if centres is None:
+            from .sdf import graph_sdf
+
+            centres = graph.positions + (0.5 * graph_sdf(graph) / graph.scale)[:, None] * \
+                graph.inward_normals()
+        c_pad = jnp.zeros((n_pad, 3), dtype=x.dtype).at[:n].set(centres)
     fn = _contract_jit if jit else _contract
     if not jit:
         with jax.disable_jit():
             xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
-                                      jnp.bool_(closed), p)
+                                      jnp.bool_(closed), c_pad, p)
     else:
         xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
-                                  jnp.bool_(closed), p)
+                                  jnp.bool_(closed), c_pad, p)
     xs = xs[:n]
     result = ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
     sv = np.linalg.svd(graph.positions - graph.positions.mean(axis=0), compute_uv=False)

@@ -127,4 +127,31 @@ def test_params_validation():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         leaves = jax.tree_util.tree_leaves(ContractionParams())
-    assert len(leaves) == 4  # wl0, wh0, sl, wh_exponent are the differentiable leaves
+    assert len(leaves) == 5  # wl0, wh0, sl, wh_exponent, wc are the differentiable leaves
+
+
+def test_centring_term_pulls_towards_the_targets_in_least_squares():
+    """With a negligible Laplacian weight, eq. 6 gives x′ = (W_H² x + W_C² c) / (W_H² + W_C²)."""
+    from jaxskel import laplacian as lap
+    from jaxskel.contraction import step
+
+    g = jaxskel.load(jaxskel.shapes.cylinder())
+    nb = lap.from_graph(g)
+    x = jnp.asarray(g.positions)
+    c = x * 0.5
+    n = len(x)
+    wl = jnp.full(n, 1e-9)
+    wh = jnp.full(n, 1.0)
+    wc = jnp.full(n, 2.0)
+    out, info = step(x, wl, wh, nb, ContractionParams(cg_tol=1e-12), wc, c)
+    np.testing.assert_allclose(np.asarray(out), np.asarray((x + 4.0 * c) / 5.0), atol=1e-6)
+
+
+def test_centring_term_in_a_contraction_stays_finite_and_inside():
+    g = jaxskel.load(jaxskel.shapes.cylinder())
+    r = jaxskel.contract(g, jaxskel.ContractionParams(wc=0.3))
+    x = np.asarray(r.positions)
+    assert np.isfinite(x).all()
+    assert g.face_tree().inside(x).mean() > 0.99
+    with pytest.raises(ValueError, match="wc"):
+        jaxskel.ContractionParams(wc=-1.0)
