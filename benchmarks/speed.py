@@ -1,0 +1,165 @@
+"""Speed of jaxskel, CGAL's mean-curvature-flow skeleton and skeletor on a mesh ladder.
+
+Runs, in one process and on the same meshes:
+
+- jaxskel ``skeletonize`` cold (first call of its size bucket in this process, compiling unless
+  the persistent cache has the kernel) and warm (a second call), with the contraction's outer
+  and CG iteration counts;
+- the ``jaxskel skeletonize`` command line in a fresh process (import, compilation or cache
+  load, file I/O), with its peak resident memory;
+- CGAL (``benchmarks/cgal_mcf.cpp``, the extraction timed inside the driver);
+- skeletor's ``contract`` + ``by_vertex_clusters`` (its contraction time is reported apart).
+
+and prints one row per mesh with the ratios jaxskel/CGAL and skeletor-contraction/jaxskel.
+
+The ladder: the seed's Table 1 case rebuilt (two crossed cylinders, about 3,660 vertices), the
+bundled quadruped at increasing grid resolutions, and a real figure from ``../shared/data``
+refined by midpoint subdivision (×4 vertices per step). ``--max-vertices`` bounds the ladder
+(default 60k, which fits a routine run; the 200k and 1M rungs take many minutes).
+
+    python benchmarks/speed.py [--max-vertices 60000] [--no-skeletor] [--json rows.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import jax
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import peers  # noqa: E402
+
+import jaxskel  # noqa: E402
+from jaxskel import shapes  # noqa: E402
+
+DATA = HERE.parent.parent / "shared" / "data"
+#: A real closed figure for the subdivision ladder (5,002 vertices; see MANIFEST.md).
+LADDER_SOURCE = DATA / "poses" / "sumner_camel_gallop_pyfm" / "camel-gallop-03.off"
+#: skeletor above this many vertices takes longer than the rest of the run together.
+SKELETOR_MAX_VERTICES = 60_000
+
+
+def crossed_cylinders(resolution: int = 31):
+    """Two capsules of radius 0.2 and length 2 crossing at right angles at their middles, the
+    seed's Table 1 model (3,660 vertices there); ``resolution=31`` gives 3,758 vertices."""
+    def sdf(p):
+        a = shapes.capsule_sdf(p, [-0.8, 0, 0], [0.8, 0, 0], 0.2)
+        b = shapes.capsule_sdf(p, [0, -0.8, 0], [0, 0.8, 0], 0.2)
+        return np.minimum(a, b)
+
+    return shapes.implicit_mesh(sdf, [-1.1, -1.1, -0.3], [1.1, 1.1, 0.3], resolution,
+                                relax_steps=shapes.FIGURE_RELAX_STEPS)
+
+
+def ladder(max_vertices: int):
+    """(label, vertices, faces) of every rung up to ``max_vertices``."""
+    cases = [("crossed cylinders (seed Table 1)", *crossed_cylinders())]
+    for res in (44, 88, 140, 280):
+        n_est = 5300 * (res / 44) ** 2
+        if n_est > 1.2 * max_vertices:
+            break
+        f = shapes.quadruped(resolution=res)
+        cases.append((f"quadruped r{res}", f.vertices, f.faces))
+    if LADDER_SOURCE.exists():
+        import trimesh
+
+        m = trimesh.load(LADDER_SOURCE, process=False, force="mesh")
+        v, f = np.asarray(m.vertices), np.asarray(m.faces)
+        level = 0
+        while len(v) <= max_vertices:
+            cases.append((f"camel ×{4 ** level}", v, f))
+            v, f = trimesh.remesh.subdivide(v, f)
+            level += 1
+    return [c for c in cases if len(c[1]) <= max_vertices]
+
+
+def run_jaxskel(vertices, faces) -> dict:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t = time.perf_counter()
+        jaxskel.skeletonize((vertices, faces))
+        cold = time.perf_counter() - t
+        t = time.perf_counter()
+        s = jaxskel.skeletonize((vertices, faces))
+        warm = time.perf_counter() - t
+    d = s.diagnostics
+    return {"cold": cold, "warm": warm, "contract": s.timings["contract"],
+            "iterations": d["contraction_iterations"], "cg": d["cg_iterations"]}
+
+
+def run_cli(vertices, faces) -> dict:
+    """The command line in a fresh process: wall time and peak RSS (MB)."""
+    with tempfile.TemporaryDirectory(prefix="jaxskel_speed_") as tmp:
+        mesh = Path(tmp) / "mesh.off"
+        peers.write_off(mesh, np.asarray(vertices), np.asarray(faces))
+        cmd = [sys.executable, "-m", "jaxskel.cli", "skeletonize", str(mesh), "-o",
+               str(Path(tmp) / "out.json"), "-q"]
+        t = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t
+        err = proc.stderr.read().decode() if proc.stderr else ""
+    if status != 0:
+        return {"cli": float("nan"), "rss_mb": float("nan"), "error": err[-300:]}
+    return {"cli": wall, "rss_mb": usage.ru_maxrss / 1024.0}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--max-vertices", type=int, default=60_000)
+    ap.add_argument("--no-skeletor", action="store_true")
+    ap.add_argument("--no-cgal", action="store_true")
+    ap.add_argument("--no-cli", action="store_true")
+    ap.add_argument("--json", help="write all rows to this file")
+    args = ap.parse_args(argv)
+
+    print(f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"python {platform.python_version()}, jax {jax.__version__}", flush=True)
+    header = ("| mesh | V | jaxskel warm s | cold s | CLI s | CLI peak MB | outer it | CG it | "
+              "CGAL s | skeletor s (contract) | warm/CGAL | CLI/CGAL | skeletor contract/"
+              "jaxskel contract |")
+    print(header)
+    print("|---" * (header.count("|") - 1) + "|")
+    rows = []
+    for label, v, f in ladder(args.max_vertices):
+        row = {"mesh": label, "vertices": len(v)}
+        row.update(run_jaxskel(v, f))
+        if not args.no_cli:
+            row.update(run_cli(v, f))
+        if not args.no_cgal:
+            res = peers.run_cgal(v, f)
+            row["cgal"] = res["seconds"] if res else float("nan")
+        if not args.no_skeletor and len(v) <= SKELETOR_MAX_VERTICES:
+            res = peers.run_skeletor(v, f)
+            if res:
+                row["skeletor"] = res["seconds"]
+                row["skeletor_contract"] = res["contract_seconds"]
+        rows.append(row)
+        nan = float("nan")
+        cg = row["cgal"] if "cgal" in row else nan
+        sk = row.get("skeletor", nan)
+        skc = row.get("skeletor_contract", nan)
+        print(f"| {label} | {len(v)} | {row['warm']:.2f} | {row['cold']:.2f} | "
+              f"{row.get('cli', nan):.2f} | {row.get('rss_mb', nan):.0f} | {row['iterations']} | "
+              f"{sum(row['cg'])} ({'/'.join(map(str, row['cg']))}) | {cg:.2f} | "
+              f"{sk:.2f} ({skc:.2f}) | {row['warm'] / cg:.2f} | "
+              f"{row.get('cli', nan) / cg:.2f} | {skc / row['contract']:.2f} |", flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
