@@ -20,6 +20,10 @@ BRIDGE_WEIGHT = 2.0 / 3.0**0.5
 #: ends is a spurious connection (seed §3.1) and its faces are dropped.
 SPURIOUS_EDGE_RELATIVE = 12.0
 
+#: skeletonize contracts a decimated copy of meshes with more vertices than this (decimate.py).
+#: Measured on the quadruped and a subdivided camel: see the README's speed table.
+SKELETON_MAX_VERTICES = 10_000
+
 # --- cotangent Laplacian (laplacian.py) ----------------------------------------------------------
 #: Cotangents are clipped to ±COT_MAX (an angle of about 0.6° or 179.4°). The seed collapses a
 #: zero-area face to a point; clipping keeps the same edge strongly tied without inf or NaN.

@@ -247,7 +247,8 @@ def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: flo
     return (ring.astype(np.int32), ring_mask, opposite.astype(np.int32), opposite_mask, ring_bias)
 
 
-def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True) -> MeshGraph:
+def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
+          max_vertices: int | None = None) -> MeshGraph:
     """Clean a validated triangle mesh and fix its neighbourhoods.
 
     Parameters
@@ -257,6 +258,9 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True) -> Me
     faces : (F, 3) int64
     bridge : bool
         Join nearly touching components with bridge edges.
+    max_vertices : int, optional
+        Decimate a cleaned mesh with more vertices than this (:mod:`jaxskel.decimate`); input
+        vertices then map to the decimated vertex they were collapsed into.
 
     Returns
     -------
@@ -302,6 +306,14 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True) -> Me
     report["unreferenced_vertices"] = int(missing.sum())
     if missing.any():
         vertex_of_input[missing] = cKDTree(pos).query(vertices[missing])[1]
+    if max_vertices is not None and len(pos) > max_vertices:
+        from .decimate import decimate
+
+        coarse = decimate(pos, faces_g, int(max_vertices))
+        if coarse is not None:
+            report["decimated_from"] = len(pos)
+            pos, faces_g, mapping = coarse
+            vertex_of_input = mapping[vertex_of_input]
     center = pos.mean(axis=0)
     scale = float(np.sqrt(np.mean(np.sum((pos - center) ** 2, axis=1))))
     positions = (pos - center) / scale
@@ -339,7 +351,7 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True) -> Me
     )
 
 
-def load(source, *, bridge: bool = True) -> MeshGraph:
+def load(source, *, bridge: bool = True, max_vertices: int | None = None) -> MeshGraph:
     """Read and convert any triangle mesh into a :class:`MeshGraph`.
 
     Parameters
@@ -347,6 +359,9 @@ def load(source, *, bridge: bool = True) -> MeshGraph:
     source : path, trimesh.Trimesh, (vertices (N, 3), faces (F, 3)) or MeshGraph
     bridge : bool
         Join components that nearly touch (gap below half the local edge length).
+    max_vertices : int, optional
+        Decimate larger meshes to about this many vertices (needs ``jaxskel[large]``); by
+        default the graph keeps every vertex.
 
     Returns
     -------
@@ -367,4 +382,4 @@ def load(source, *, bridge: bool = True) -> MeshGraph:
     if isinstance(source, MeshGraph):
         return source
     vertices, faces = read_mesh(source, "jaxskel.load")
-    return build(vertices, faces, bridge=bridge)
+    return build(vertices, faces, bridge=bridge, max_vertices=max_vertices)

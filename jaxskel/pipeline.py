@@ -92,7 +92,8 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple
 
 
 def skeletonize(source, params: ContractionParams | None = None, *, segments: bool = False,
-                quiet: bool = True, bridge: bool = True) -> Skeleton:
+                quiet: bool = True, bridge: bool = True,
+                max_vertices: int | None = C.SKELETON_MAX_VERTICES) -> Skeleton:
     """Extract the curve skeleton of a triangle mesh.
 
     Parameters
@@ -105,6 +106,10 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
         No progress lines on stderr.
     bridge : bool
         Join nearly touching components before contracting.
+    max_vertices : int or None
+        Contract a decimated copy of meshes with more vertices (``jaxskel[large]``); every
+        input vertex is still mapped. None contracts at full resolution. Ignored when
+        ``source`` is already a MeshGraph.
 
     Returns
     -------
@@ -122,10 +127,12 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
     p = ContractionParams() if params is None else params
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    graph = load(source, bridge=bridge)
+    graph = load(source, bridge=bridge, max_vertices=max_vertices)
     timings["load"] = time.perf_counter() - t0
-    say(f"graph: {graph.n} vertices, {len(graph.faces)} faces, {graph.report['components']} "
-        f"component(s), {graph.report['bridges']} bridge(s)")
+    coarse = (f" (decimated from {graph.report['decimated_from']})"
+              if "decimated_from" in graph.report else "")
+    say(f"graph: {graph.n} vertices{coarse}, {len(graph.faces)} faces, "
+        f"{graph.report['components']} component(s), {graph.report['bridges']} bridge(s)")
 
     t = time.perf_counter()
     result = contract(graph, p)

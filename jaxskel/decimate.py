@@ -1,0 +1,89 @@
+"""HOST resolution cap: quadric decimation of large meshes before contraction, with the map back.
+
+A curve skeleton does not need a million vertices: its nodes are a few hundred, and the
+contraction's cost grows with the vertex count. Meshes above a cap are decimated by quadric
+edge collapse (Garland and Heckbert 1997, through the ``fast-simplification`` package, the
+optional extra ``jaxskel[large]``) and every input vertex keeps the decimated vertex it was
+collapsed into, so ``vertex_node`` still covers the input. CGAL's mean-curvature-flow skeleton
+does the same in spirit: it remeshes to a target edge length before the flow.
+
+A decimation that changes the topology (Euler characteristic, closedness) is refused and retried
+gentler; if that fails too the mesh is used as it is.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from .errors import ContractionWarning
+
+__all__ = ["decimate"]
+
+#: Retries when a decimation breaks the topology (quadric collapse now and then leaves a
+#: non-manifold edge): the target vertex count is multiplied by these factors in turn.
+RETRY_FACTORS = (1.0, 1.2, 1.5, 2.0)
+
+
+def _edge_counts(faces: np.ndarray) -> np.ndarray:
+    e = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1).astype(np.int64)
+    _, count = np.unique(e[:, 0] * (int(e.max()) + 1) + e[:, 1], return_counts=True)
+    return count
+
+
+def _euler(n: int, faces: np.ndarray) -> int:
+    return n - len(_edge_counts(faces)) + len(faces)
+
+
+def decimate(vertices: np.ndarray, faces: np.ndarray, max_vertices: int
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Decimate a mesh to about ``max_vertices`` vertices, keeping its topology.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    faces : (F, 3) int64
+        Every vertex referenced.
+    max_vertices : int
+
+    Returns
+    -------
+    (vertices (m, 3), faces (G, 3), mapping (n,)) or None
+        ``mapping[i]`` is the decimated vertex that input vertex ``i`` was collapsed into.
+        None when the package is missing or no decimation kept the topology (a
+        ``ContractionWarning`` says which).
+    """
+    try:
+        import fast_simplification
+    except ImportError:
+        warnings.warn(
+            f"jaxskel: the mesh has {len(vertices)} vertices; install the optional extra "
+            "`jaxskel[large]` (fast-simplification) to contract a decimated copy of it, which "
+            "is much faster. Contracting at full resolution.", ContractionWarning, stacklevel=3)
+        return None
+    closed = bool(np.all(_edge_counts(faces) == 2))
+    chi = _euler(len(vertices), faces)
+    for factor in RETRY_FACTORS:
+        target = factor * max_vertices
+        if target >= len(vertices):
+            return None
+        # On a closed triangle mesh F ≈ 2V; aim the face count at twice the vertex target.
+        count = int(2 * target)
+        v2, f2, collapses = fast_simplification.simplify(
+            vertices, faces.astype(np.int32), target_count=count, return_collapses=True)
+        _, _, mapping = fast_simplification.replay_simplification(
+            vertices, faces.astype(np.int32), collapses)
+        f2 = np.asarray(f2, dtype=np.int64)
+        mapping = np.asarray(mapping, dtype=np.int64)
+        ok = (len(f2) > 0 and mapping.min() >= 0 and mapping.max() < len(v2)
+              and len(np.unique(f2)) == len(v2) and _euler(len(v2), f2) == chi
+              and (not closed or bool(np.all(_edge_counts(f2) == 2))))
+        if ok:
+            # Positions of the decimated vertices: the optimal quadric points. Degenerate
+            # triangles are removed later by the graph's own cleaning.
+            return np.asarray(v2, dtype=np.float64), f2, mapping
+    warnings.warn(
+        f"jaxskel: decimating the {len(vertices)}-vertex mesh changed its topology; "
+        "contracting at full resolution.", ContractionWarning, stacklevel=3)
+    return None
