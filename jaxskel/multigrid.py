@@ -47,6 +47,9 @@ Usage, for an SPD ``matvec`` of ``diag(c) − L(w)`` over neighbourhoods ``nb``:
     levels = setup(h, w, c)                              # jit, whenever w or c change
     x, info = solve(levels, matvec, b, tol=1e-8)         # CG preconditioned by the cycle
     z = vcycle(levels, r)                                # or the cycle alone, as a preconditioner
+    z = apply_inverse(levels, r, 2)                      # or two stationary cycles (still SPD)
+
+:func:`jaxskel.contraction.step` uses the last form for each ``P⁻¹`` of its preconditioner.
 """
 
 from __future__ import annotations
@@ -124,6 +127,9 @@ class Levels(NamedTuple):
         Upper bound of the spectrum of ``D⁻¹A`` at each level (Gershgorin, ≤ 2).
     coarse_inverse : (n_L, n_L) float
         Inverse of the coarsest operator, symmetrised.
+    table : tuple of (n_l, R_l) float
+        Weight of each neighbour-table entry (``weight`` gathered through ``nbr_edge`` once, so
+        that each product with a level's operator gathers only the vector).
     """
 
     hierarchy: Hierarchy
@@ -132,6 +138,7 @@ class Levels(NamedTuple):
     inv_diag: tuple
     lam: tuple
     coarse_inverse: jax.Array
+    table: tuple
 
 
 # --- host: graph coarsening ----------------------------------------------------------------------
@@ -399,6 +406,44 @@ def _package(slot_edge, sizes, all_edges, aggs, emaps, bucket) -> Hierarchy:
     )
 
 
+def _sweep_inverse(a: jax.Array) -> jax.Array:
+    """Inverse of a small SPD matrix by Gauss–Jordan sweeps without pivoting (stable for SPD:
+    every pivot is a diagonal entry of a Schur complement, hence positive)."""
+    n = a.shape[0]
+    idx = jnp.arange(n)
+
+    def sweep(k, a):
+        col = a[:, k]
+        d = col[k]
+        e = idx == k
+        scaled = jnp.where(e, -1.0, col) / d
+        a = jnp.where(e[:, None] | e[None, :], 0.0, a - jnp.outer(col, col) / d)
+        return (a + jnp.where(e[None, :], scaled[:, None], 0.0)
+                + jnp.where(e[:, None] & ~e[None, :], scaled[None, :], 0.0))
+
+    return -jax.lax.fori_loop(0, n, sweep, a)
+
+
+def _spd_inverse(a: jax.Array, base: int = 32) -> jax.Array:
+    """Inverse of an SPD matrix by recursive 2×2 blocking (Schur complements), sweeps on blocks
+    of at most ``base`` rows.
+
+    The work is matrix products, which XLA runs itself; LAPACK's Cholesky (``jnp.linalg``) goes
+    through the host BLAS, whose threads stall when the cores are shared (measured 130–180 ms for
+    a 256×256 factorisation on a loaded two-core machine, against 2 ms here).
+    """
+    n = a.shape[0]
+    if n <= base:
+        return _sweep_inverse(a)
+    m = n // 2
+    a11, a12, a22 = a[:m, :m], a[:m, m:], a[m:, m:]
+    i11 = _spd_inverse(a11, base)
+    x = i11 @ a12
+    i22 = _spd_inverse(a22 - a12.T @ x, base)
+    y = x @ i22
+    return jnp.block([[i11 + y @ x.T, -y], [-y.T, i22]])
+
+
 # --- jit: numbers --------------------------------------------------------------------------------
 def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
     """Galerkin coarse operators of ``M = diag(c) + Lap_w`` for the current weights.
@@ -432,10 +477,12 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
     a = 0.5 * jax.ops.segment_sum(w.reshape(-1).astype(dtype), h.slot_edge,
                                   num_segments=h.edges[0].shape[0] + 1)[:-1]
     cl = c.astype(dtype)
-    weights, diags, invs, lams = [], [], [], []
+    weights, diags, invs, lams, tables = [], [], [], [], []
     for lvl in range(n_lev):
         a_ext = jnp.concatenate([a, jnp.zeros((1,), dtype)])
-        deg = jnp.sum(a_ext[h.nbr_edge[lvl]], axis=1)
+        tab = a_ext[h.nbr_edge[lvl]]
+        tables.append(tab)
+        deg = jnp.sum(tab, axis=1)
         d = cl + deg
         ok = d > 0
         inv = jnp.where(ok, 1.0 / jnp.where(ok, d, 1.0), 0.0)
@@ -451,24 +498,22 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
     # Coarsest: dense, shifted slightly so that a singular block (c = 0) stays invertible.
     d = diags[-1]
     e = h.edges[-1]
-    nc = d.shape[0]
     scale = jnp.max(d)
     dd = jnp.where(d > 0, d, jnp.where(scale > 0, scale, 1.0)) + COARSEST_SHIFT * scale
     dense = jnp.diag(dd)
     we = weights[-1][:-1]
     dense = dense.at[e[:, 0], e[:, 1]].add(-we).at[e[:, 1], e[:, 0]].add(-we)
-    chol = jnp.linalg.cholesky(dense)
-    inv_c = jax.scipy.linalg.cho_solve((chol, True), jnp.eye(nc, dtype=dtype))
+    inv_c = _spd_inverse(dense)
     inv_c = 0.5 * (inv_c + inv_c.T)
-    return Levels(h, tuple(weights), tuple(diags), tuple(invs), tuple(lams), inv_c)
+    return Levels(h, tuple(weights), tuple(diags), tuple(invs), tuple(lams), inv_c, tuple(tables))
 
 
 # --- jit: the cycle ------------------------------------------------------------------------------
 def level_matvec(levels: Levels, lvl: int, x: jax.Array) -> jax.Array:
     """``A_l x`` for ``x`` (n_l, d) (gathers only)."""
     h = levels.hierarchy
-    wt = levels.weight[lvl][h.nbr_edge[lvl]]
-    return levels.diag[lvl][:, None] * x - jnp.einsum("nr,nrd->nd", wt, x[h.nbr[lvl]])
+    return levels.diag[lvl][:, None] * x - jnp.einsum("nr,nrd->nd", levels.table[lvl],
+                                                      x[h.nbr[lvl]])
 
 
 def _chebyshev(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float,
@@ -500,8 +545,9 @@ def _cycle(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float, ga
     if lvl == len(h.agg):
         return levels.coarse_inverse @ r
     x, res = _chebyshev(levels, lvl, r, degree, ratio)
-    zero = jnp.zeros((1,) + res.shape[1:], res.dtype)
-    rc = jnp.sum(jnp.concatenate([res, zero])[h.members[lvl]], axis=1)
+    # Restriction Pᵀ: sum over each aggregate. Padded coarse nodes' rows of the operator are
+    # zero, so the residual is zero there and their join to node 0 adds nothing.
+    rc = jax.ops.segment_sum(res, h.agg[lvl], num_segments=h.nbr[lvl + 1].shape[0])
     if gamma == 1 or lvl + 1 == len(h.agg):
         ec = _cycle(levels, lvl + 1, rc, degree, ratio, gamma, alpha)
     else:
@@ -555,6 +601,44 @@ def vcycle(levels: Levels, r: jax.Array, *, degree: int = 2, ratio: float = 4.0,
         raise ValueError(f"multigrid.vcycle: alpha must lie in (0, 2), got {alpha}.")
     vec = r.ndim == 1
     z = _cycle(levels, 0, r[:, None] if vec else r, degree, ratio, gamma, alpha)
+    return z[:, 0] if vec else z
+
+
+def apply_inverse(levels: Levels, r: jax.Array, cycles: int = 1, **cycle) -> jax.Array:
+    """``cycles`` stationary multigrid iterations on ``M z = r`` from zero: a fixed SPD
+    approximation of ``M⁻¹`` (``cycles = 1`` is :func:`vcycle` itself).
+
+    With ``μ(BM) ⊂ (0, 2)`` the map ``(1 − (1 − BM)^k) M⁻¹`` is SPD for every ``k`` and its
+    error shrinks in the energy norm with each cycle, which costs one more product with ``M``.
+    That bound holds for an even ``gamma`` with ``alpha < 2`` (``μ ⊂ (0, α)``, see the module
+    notes) and for any ``gamma`` with ``alpha ≤ 1`` (``μ ⊂ (0, 1]``); a V-cycle over-corrected by
+    ``alpha > 1`` can reach ``μ > 2``, where repeating it diverges, so that combination is refused
+    for ``cycles > 1``.
+
+    Parameters
+    ----------
+    levels : Levels
+    r : (n, d) or (n,) float
+    cycles : int
+        ``≥ 1``.
+    **cycle
+        Options of :func:`vcycle`.
+
+    Returns
+    -------
+    (n, d) or (n,) float
+    """
+    if cycles < 1:
+        raise ValueError("multigrid.apply_inverse: cycles must be >= 1.")
+    gamma, alpha = cycle.get("gamma", 2), cycle.get("alpha", 1.5)
+    if cycles > 1 and gamma % 2 == 1 and isinstance(alpha, (int, float)) and alpha > 1.0:
+        raise ValueError(f"multigrid.apply_inverse: repeating a cycle with odd gamma={gamma} "
+                         f"needs alpha <= 1 (got {alpha}); use an even gamma or one cycle.")
+    vec = r.ndim == 1
+    r2 = r[:, None] if vec else r
+    z = vcycle(levels, r2, **cycle)
+    for _ in range(cycles - 1):
+        z = z + vcycle(levels, r2 - level_matvec(levels, 0, z), **cycle)
     return z[:, 0] if vec else z
 
 

@@ -60,9 +60,11 @@ def _pcg(matvec, b, x0, precond, tol, maxiter):
     return x, SolveInfo(k, relres(r))
 
 
-def fixed_pcg(matvec, b, inv_diag, iterations: int):
-    """``iterations`` steps of Jacobi-preconditioned CG from zero: an approximate inverse of an SPD
-    operator, used as a preconditioner. ``b`` (n, d); ``inv_diag`` (n,)."""
+def fixed_pcg(matvec, b, precond, iterations: int):
+    """``iterations`` steps of preconditioned CG from zero: an approximate inverse of an SPD
+    operator, used as a preconditioner. ``b`` (n, d); ``precond`` either the (n,) inverse
+    diagonal (Jacobi) or a callable ``(n, d) -> (n, d)`` approximating the inverse (SPD)."""
+    pc = precond if callable(precond) else (lambda r: precond[:, None] * r)
 
     def body(_, s):
         x, r, p, rz = s
@@ -70,12 +72,12 @@ def fixed_pcg(matvec, b, inv_diag, iterations: int):
         alpha = _safe_div(rz, jnp.sum(p * ap, axis=0))
         x = x + alpha * p
         r = r - alpha * ap
-        z = inv_diag[:, None] * r
+        z = pc(r)
         rz_new = jnp.sum(r * z, axis=0)
         p = z + _safe_div(rz_new, rz) * p
         return x, r, p, rz_new
 
-    z = inv_diag[:, None] * b
+    z = pc(b)
     s0 = (jnp.zeros_like(b), b, z, jnp.sum(b * z, axis=0))
     return jax.lax.fori_loop(0, iterations, body, s0)[0]
 

@@ -297,11 +297,53 @@ def test_jit_vmap_and_columns():
     cb = jnp.stack([c, jnp.ones(cs.n)])
     batched = jax.jit(jax.vmap(_cycle, in_axes=(None, 0, 0, None)))(cs.h, ws, cb, r)
     one = _cycle(cs.h, w, c, r)
-    np.testing.assert_allclose(batched[0], one, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(batched[1], _cycle(cs.h, ws[1], cb[1], r), rtol=1e-12,
-                               atol=1e-14)
+    # Each compilation may order the coarsest inverse's block products differently: rounding.
+    np.testing.assert_allclose(batched[0], one, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(batched[1], _cycle(cs.h, ws[1], cb[1], r), rtol=1e-9,
+                               atol=1e-12)
     assert not np.allclose(batched[0], batched[1])
     # columns are independent, and a vector is a single column
-    np.testing.assert_allclose(_cycle(cs.h, w, c, r[:, 1]), one[:, 1], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(_cycle(cs.h, w, c, r[:, 1]), one[:, 1], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(_cycle(cs.h, w, c, 2.0 * r[:, ::-1])[:, ::-1], 2.0 * one,
-                               rtol=1e-12, atol=1e-14)
+                               rtol=1e-9, atol=1e-12)
+
+
+def test_dense_inverse_matches_numpy():
+    rng = np.random.default_rng(4)
+    for n in (7, 32, 100, 256):
+        b = rng.normal(size=(n, n))
+        a = b @ b.T * 1e-3 + np.diag(rng.uniform(1e-3, 1e3, n))  # condition ~10⁶
+        inv = np.asarray(jax.jit(mg._spd_inverse)(jnp.asarray(a)))
+        np.testing.assert_allclose(inv @ a, np.eye(n), atol=1e-8)
+
+
+@pytest.mark.parametrize("variant", [dict(), dict(degree=3), dict(gamma=1, alpha=1.0)])
+def test_stationary_cycles_are_spd_and_converge(variant):
+    cs = case("torus")
+    w, c = _operator(cs, "hard")
+    r = _rhs(cs.n, seed=3)
+    lv = jax.jit(mg.setup)(cs.h, w, c)
+    x_ref, _ = _mg_solve(cs.h, cs.nb, w, c, r)
+    mv = _matvec(w, cs.nb, c)
+
+    def energy(e):  # the cycles contract the error in the operator's norm
+        return float(jnp.sqrt(jnp.sum(e * mv(e))))
+
+    errs = []
+    for k in (1, 2, 4):
+        z = jax.jit(lambda lv, r, k=k: mg.apply_inverse(lv, r, k, **variant))(lv, r)
+        errs.append(energy(z - x_ref) / energy(x_ref))
+        u, v = r[:, :1], r[:, 1:2]
+        scale = float(jnp.linalg.norm(u) * jnp.linalg.norm(z[:, 1:2]))
+        assert abs(float(jnp.vdot(u, z[:, 1:2]) - jnp.vdot(v, z[:, :1]))) <= 1e-10 * scale
+        assert float(jnp.vdot(u, z[:, :1])) > 0
+    assert errs[0] > errs[1] > errs[2]
+    np.testing.assert_allclose(mg.apply_inverse(lv, r[:, 0], 1, **variant),
+                               mg.vcycle(lv, r, **variant)[:, 0], rtol=1e-9, atol=1e-12)
+
+
+def test_repeated_v_cycles_need_alpha_at_most_one():
+    cs = case("torus")
+    lv = jax.jit(mg.setup)(cs.h, *_operator(cs, "hard"))
+    with pytest.raises(ValueError, match="alpha"):
+        mg.apply_inverse(lv, _rhs(cs.n), 2, gamma=1)

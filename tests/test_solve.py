@@ -59,3 +59,12 @@ def test_gradients_by_implicit_differentiation():
     check_grads(f, (1.3, jnp.asarray(b)), order=1, modes=("rev", "fwd"), atol=1e-5, rtol=1e-5)
     g = jax.grad(f)(1.3, jnp.asarray(b))
     assert np.isfinite(float(g))
+
+
+def test_fixed_pcg_takes_a_callable_preconditioner():
+    A, b = _problem()
+    Aj = jnp.asarray(A)
+    d = 1.0 / jnp.diag(Aj)
+    z1 = fixed_pcg(lambda v: Aj @ v, jnp.asarray(b), d, 30)
+    z2 = fixed_pcg(lambda v: Aj @ v, jnp.asarray(b), lambda r: d[:, None] * r, 30)
+    np.testing.assert_allclose(z1, z2, rtol=1e-12, atol=1e-12)
