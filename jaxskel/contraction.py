@@ -4,7 +4,10 @@ Each iteration solves, in least squares, ``[W_L L; W_H] V′ = [0; W_H V]`` thro
 equations ``(Lᵀ W_L² L + W_H²) V′ = W_H² V`` with matrix-free preconditioned CG, warm-started at
 ``V``; ``L`` is the cotangent Laplacian of the *current* positions over fixed neighbourhoods.
 Then ``W_L ← s_L W_L`` and ``W_H,i ← W_H,i⁰ √(A⁰ᵢ / Aᵢ)``. The outer loop is one ``lax.scan``
-with a fixed maximum and masking, so reverse-mode differentiation works through it.
+with a fixed maximum; iterations after the stop skip their solve (``lax.cond``), so reverse-mode
+differentiation works through it and a stop after 4 of 8 iterations costs 4 solves, not 8.
+The CG is preconditioned by ``P⁻²`` with ``P`` a second-order operator (see :func:`step`), each
+``P⁻¹`` by aggregation multigrid (:mod:`jaxskel.multigrid`) or inner Jacobi-CG.
 """
 
 from __future__ import annotations
@@ -19,11 +22,17 @@ import numpy as np
 
 from . import constants as C
 from . import laplacian as lap
+from . import multigrid as mg
 from .errors import ContractionWarning
-from .solve import fixed_pcg, spd_solve
+from .solve import SolveInfo, fixed_pcg, spd_solve
 
 #: Why a contraction stopped (``ContractionResult.reason``).
 REASONS = ("running", "volume", "area", "max_iterations", "unstable", "stalled")
+#: Values of ``ContractionParams.preconditioner``.
+PRECONDITIONERS = ("auto", "multigrid", "jacobi")
+#: ``preconditioner="auto"`` takes multigrid from this many graph vertices on, Jacobi below: on
+#: small meshes the cycle's many small kernels cost more than the inner CG steps they replace.
+MULTIGRID_MIN_VERTICES = 5000
 
 
 def _static(default, **kw):
@@ -64,8 +73,17 @@ class ContractionParams:
         multiple of the previous one.
     cg_tol, cg_max_iterations : float, int
         Relative residual and iteration cap of each CG solve.
+    preconditioner : str
+        How the outer CG is preconditioned (see :func:`step`): ``"multigrid"``, each ``P⁻¹``
+        ``multigrid_cycles`` aggregation multigrid cycles (:mod:`jaxskel.multigrid`, hierarchy
+        built on the host once per call); ``"jacobi"``, each ``P⁻¹`` an inner Jacobi-CG of
+        ``cg_inner_iterations`` steps; ``"auto"`` (default), multigrid from
+        ``MULTIGRID_MIN_VERTICES`` graph vertices on, Jacobi below.
     cg_inner_iterations : int
-        Steps of each inner solve of the preconditioner.
+        Steps of each inner Jacobi-CG solve (``preconditioner="jacobi"`` only).
+    multigrid_cycles, multigrid_degree, multigrid_gamma : int
+        Multigrid only: stationary cycles per ``P⁻¹``, Chebyshev smoothing steps, and coarse
+        repetitions (1: V-cycle, 2: W-cycle); see :func:`jaxskel.multigrid.vcycle`.
     """
 
     wl0: float = 0.1
@@ -80,6 +98,10 @@ class ContractionParams:
     cg_tol: float = _static(1e-6)
     cg_max_iterations: int = _static(200)
     cg_inner_iterations: int = _static(24)
+    preconditioner: str = _static("auto")
+    multigrid_cycles: int = _static(2)
+    multigrid_degree: int = _static(3)
+    multigrid_gamma: int = _static(2)
 
     def __post_init__(self):
         # Validate plain numbers only: JAX rebuilds the dataclass with tracers.
@@ -87,6 +109,9 @@ class ContractionParams:
             v = getattr(self, name)
             if isinstance(v, (int, float)) and not v > 0:
                 raise ValueError(f"ContractionParams.{name} must be > 0, got {v}.")
+        if self.preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"ContractionParams.preconditioner must be one of {PRECONDITIONERS}, "
+                             f"got {self.preconditioner!r}.")
         if self.max_iterations < 1:
             raise ValueError("ContractionParams.max_iterations must be >= 1.")
 
@@ -150,8 +175,26 @@ def _bbox_diag(x, mask):
     return jnp.sqrt(jnp.sum((hi - lo) ** 2))
 
 
-def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams):
-    """One contraction solve (seed eq. 2). Returns ``(x′ (n, 3), SolveInfo)``."""
+def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams, hierarchy=None):
+    """One contraction solve (seed eq. 2).
+
+    Parameters
+    ----------
+    x : (n, 3) float
+        Current positions (normalised frame); also the warm start.
+    wl, wh : (n,) float
+        Contraction and attraction weights (``wl`` uniform over the real rows, 0 on padding).
+    nb : Neighbourhoods
+    p : ContractionParams
+    hierarchy : multigrid.Hierarchy, optional
+        Of ``nb``'s graph: the outer CG is then preconditioned by multigrid (unless
+        ``p.preconditioner == "jacobi"``); without it, by inner Jacobi-CG.
+
+    Returns
+    -------
+    x′ : (n, 3) float
+    info : SolveInfo
+    """
     w = lap.cotangent_weights(x, nb)
     wl2, wh2 = wl * wl, wh * wh
 
@@ -160,25 +203,41 @@ def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams):
 
     # Preconditioner: P⁻², P = W_H + W_L^½ (−L₊) W_L^½, with L₊ the Laplacian of the clamped
     # weights max(w, 0). For constant weights and L ⪯ 0, P² ⪰ A ⪰ P²/2 (2ab ≤ a² + b²), so the
-    # outer CG sees a condition number near 2 instead of (W_L λ_max / W_H)²; each P⁻¹ is an inner
-    # fixed-step CG on a second-order operator, whose condition is only the square root.
+    # outer CG sees a condition number near 2 instead of (W_L λ_max / W_H)². P is second order:
+    # each P⁻¹ is a multigrid cycle (default) or an inner fixed-step Jacobi-CG.
     wp = jnp.maximum(w, 0.0)
-    sq = jnp.sqrt(wl)
+    if p.preconditioner == "multigrid" and hierarchy is None:
+        raise ValueError("contraction.step: the multigrid preconditioner needs a hierarchy "
+                         "(multigrid.build_hierarchy of the neighbourhoods).")
+    if hierarchy is not None and p.preconditioner != "jacobi":
+        # W_L is uniform over the real rows (and 0 on padded ones, which have no slots), so
+        # W_L^½ L₊ W_L^½ is the Laplacian of the weights W_L·w₊: P = diag(W_H) + Lap(W_L w₊).
+        levels = mg.setup(hierarchy, wl[:, None] * wp, wh)
 
-    def p_matvec(v):
-        return wh[:, None] * v - sq[:, None] * lap.apply(wp, nb, sq[:, None] * v)
+        def p_inv(r):
+            return mg.apply_inverse(levels, r, p.multigrid_cycles, degree=p.multigrid_degree,
+                                    gamma=p.multigrid_gamma)
+    else:
+        sq = jnp.sqrt(wl)
 
-    p_inv_diag = 1.0 / (wh + wl * jnp.sum(wp, axis=1))
+        def p_matvec(v):
+            return wh[:, None] * v - sq[:, None] * lap.apply(wp, nb, sq[:, None] * v)
+
+        p_inv_diag = 1.0 / (wh + wl * jnp.sum(wp, axis=1))
+
+        def p_inv(r):
+            return fixed_pcg(p_matvec, r, p_inv_diag, p.cg_inner_iterations)
 
     def precond(r):
-        half = fixed_pcg(p_matvec, r, p_inv_diag, p.cg_inner_iterations)
-        return fixed_pcg(p_matvec, half, p_inv_diag, p.cg_inner_iterations)
+        # P⁻¹ twice, as a loop: one copy of the inner solve to compile instead of two.
+        return jax.lax.fori_loop(0, 2, lambda _, z: p_inv(z), r)
 
     return spd_solve(matvec, wh2[:, None] * x, x, precond, tol=p.cg_tol,
                      maxiter=p.cg_max_iterations)
 
 
-def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: ContractionParams):
+def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: ContractionParams,
+              hierarchy=None):
     vmask = nb.vertex_mask
     area0 = lap.one_ring_areas(x0, nb)
     total0 = jnp.sum(area0)
@@ -193,7 +252,11 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
 
     def body(carry, _):
         x, wl, wh, done, reason, it, prev_ratio = carry
-        x_new, info = step(x, wl, wh, nb, p)
+        # Iterations after the stop are skipped, not computed and masked: the scan's length is
+        # the static maximum, and a solve costs as much as any other once the shape has stopped.
+        x_new, info = jax.lax.cond(
+            done, lambda: (x, SolveInfo(jnp.int32(0), jnp.zeros((), x.dtype))),
+            lambda: step(x, wl, wh, nb, p, hierarchy))
         area = lap.one_ring_areas(x_new, nb)
         ratio = jnp.sum(area) / total0
         vratio = jnp.where(closed, jnp.abs(_volume(x_new, faces, face_mask)) / vol0, 1.0)
@@ -279,6 +342,12 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     n_pad = size_bucket(n) if pad else n
     r_pad = max(4, -(-graph.ring.shape[1] // 4) * 4) if pad else graph.ring.shape[1]
     nb = lap.from_graph(graph, n_pad, r_pad)
+    pre = p.preconditioner
+    if pre == "auto":
+        pre = "multigrid" if n >= MULTIGRID_MIN_VERTICES else "jacobi"
+    hierarchy = (mg.build_hierarchy(np.asarray(nb.ring), np.asarray(nb.ring_mask),
+                                    bucket=size_bucket if pad else None)
+                 if pre == "multigrid" else None)
     x = graph.positions if positions is None else positions
     x = jnp.zeros((n_pad, 3), dtype=jnp.asarray(x).dtype).at[:n].set(x)
     f = graph.faces
@@ -292,10 +361,10 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     if not jit:
         with jax.disable_jit():
             xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
-                                      jnp.bool_(closed), p)
+                                      jnp.bool_(closed), p, hierarchy)
     else:
         xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
-                                  jnp.bool_(closed), p)
+                                  jnp.bool_(closed), p, hierarchy)
     xs = xs[:n]
     result = ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
     sv = np.linalg.svd(graph.positions - graph.positions.mean(axis=0), compute_uv=False)

@@ -93,10 +93,11 @@ def test_flat_open_sheet_warns_and_stays_finite():
     assert np.isfinite(np.asarray(r.positions)).all()
 
 
-def test_gradient_with_respect_to_parameters_is_finite():
+@pytest.mark.parametrize("preconditioner", ["multigrid", "jacobi"])
+def test_gradient_with_respect_to_parameters_is_finite(preconditioner):
     m = trimesh.creation.icosphere(subdivisions=1)
     g = jaxskel.load(m)
-    p = ContractionParams(max_iterations=2, cg_max_iterations=50)
+    p = ContractionParams(max_iterations=2, cg_max_iterations=50, preconditioner=preconditioner)
 
     def loss(wl0):
         r = jaxskel.contract(g, p.replace(wl0=wl0))
@@ -109,6 +110,21 @@ def test_gradient_with_respect_to_parameters_is_finite():
         fd = (loss(0.1 + eps) - loss(0.1 - eps)) / (2 * eps)
     assert np.isfinite(float(grad)) and float(grad) < 0  # more contraction weight, smaller shape
     np.testing.assert_allclose(float(grad), float(fd), rtol=1e-3)
+
+
+def test_preconditioners_agree():
+    g = jaxskel.load(trimesh.creation.icosphere(subdivisions=3))
+    p = ContractionParams(max_iterations=3, cg_tol=1e-11, cg_max_iterations=1000,
+                          preconditioner="multigrid")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ContractionWarning)
+        a = jaxskel.contract(g, p)
+        b = jaxskel.contract(g, p.replace(preconditioner="jacobi"))
+        c = jaxskel.contract(g, p.replace(multigrid_cycles=1, multigrid_gamma=1))
+    np.testing.assert_allclose(np.asarray(a.normalised), np.asarray(b.normalised), atol=1e-7)
+    np.testing.assert_allclose(np.asarray(c.normalised), np.asarray(b.normalised), atol=1e-7)
+    for r in (a, b, c):
+        assert np.all(np.asarray(r.history.cg_residual)[np.asarray(r.history.active)] <= 1e-11)
 
 
 def test_size_buckets():
@@ -124,6 +140,8 @@ def test_params_validation():
         ContractionParams(wl0=-1.0)
     with pytest.raises(ValueError, match="max_iterations"):
         ContractionParams(max_iterations=0)
+    with pytest.raises(ValueError, match="preconditioner"):
+        ContractionParams(preconditioner="ilu")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         leaves = jax.tree_util.tree_leaves(ContractionParams())
