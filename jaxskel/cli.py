@@ -23,6 +23,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="low-sampled segment skeleton (nodes at ends, junctions and bends)")
     sk.add_argument("--no-bridge", action="store_true",
                     help="do not join nearly touching components")
+    sk.add_argument("--max-vertices", type=int, default=None, metavar="N",
+                    help="contract a decimated copy of meshes with more vertices (default "
+                         "10000, needs jaxskel[large]); 0 keeps full resolution")
     sk.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
 
     demo = sub.add_parser("demo", help="skeletonize the bundled example figure")
@@ -64,7 +67,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{fig.name}: {len(skel.leaves)} leaves (expected {fig.limbs}), cycle rank "
                   f"{skel.cycle_rank} (expected {fig.genus}), {skel.timings['total']:.2f} s")
             return 0
-        graph = jaxskel.load(args.input, bridge=not args.no_bridge)
+        from jaxskel.constants import SKELETON_MAX_VERTICES
+
+        cap = SKELETON_MAX_VERTICES if args.max_vertices is None else args.max_vertices
+        graph = jaxskel.load(args.input, bridge=not args.no_bridge, max_vertices=cap or None)
         skel = jaxskel.skeletonize(graph, segments=args.segments, quiet=args.quiet)
         _write(skel, graph.vertices, graph.faces, args.output, args.obj, args.preview)
         return 0

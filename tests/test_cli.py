@@ -35,3 +35,18 @@ def test_skeletonize_file(tmp_path, capsys):
 def test_bad_input_exits_with_message(tmp_path, capsys):
     assert main(["skeletonize", str(tmp_path / "missing.obj"), "-o", str(tmp_path / "x.json")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_skeletonize_caps_the_resolution(tmp_path, capsys):
+    import pytest
+
+    pytest.importorskip("fast_simplification")
+    t = trimesh.creation.torus(1.0, 0.3, major_sections=96, minor_sections=40)
+    src = tmp_path / "torus.off"
+    t.export(src)
+    out = tmp_path / "t.json"
+    assert main(["skeletonize", str(src), "-o", str(out), "--max-vertices", "1500"]) == 0
+    d = json.loads(out.read_text())
+    assert len(d["vertex_node"]) == len(t.vertices)
+    assert d["diagnostics"]["graph"]["decimated_from"] == len(t.vertices)
+    assert "decimated from" in capsys.readouterr().err
