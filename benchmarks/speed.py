@@ -68,7 +68,7 @@ def ladder(max_vertices: int):
     cases = [("crossed cylinders (seed Table 1)", *crossed_cylinders())]
     for res in (44, 88, 140, 280):
         n_est = 5300 * (res / 44) ** 2
-        if n_est > 1.2 * max_vertices:
+        if n_est > max_vertices:
             break
         f = shapes.quadruped(resolution=res)
         cases.append((f"quadruped r{res}", f.vertices, f.faces))
@@ -122,6 +122,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-skeletor", action="store_true")
     ap.add_argument("--no-cgal", action="store_true")
     ap.add_argument("--no-cli", action="store_true")
+    ap.add_argument("--only", default="", help="comma-separated substrings of rung labels")
     ap.add_argument("--json", help="write all rows to this file")
     args = ap.parse_args(argv)
 
@@ -133,7 +134,10 @@ def main(argv=None) -> int:
     print(header)
     print("|---" * (header.count("|") - 1) + "|")
     rows = []
+    keys = [k for k in args.only.split(",") if k]
     for label, v, f in ladder(args.max_vertices):
+        if keys and not any(k in label for k in keys):
+            continue
         row = {"mesh": label, "vertices": len(v)}
         row.update(run_jaxskel(v, f))
         if not args.no_cli:
