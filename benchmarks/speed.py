@@ -51,21 +51,10 @@ LADDER_SOURCE = DATA / "poses" / "sumner_camel_gallop_pyfm" / "camel-gallop-03.o
 SKELETOR_MAX_VERTICES = 60_000
 
 
-def crossed_cylinders(resolution: int = 31):
-    """Two capsules of radius 0.2 and length 2 crossing at right angles at their middles, the
-    seed's Table 1 model (3,660 vertices there); ``resolution=31`` gives 3,758 vertices."""
-    def sdf(p):
-        a = shapes.capsule_sdf(p, [-0.8, 0, 0], [0.8, 0, 0], 0.2)
-        b = shapes.capsule_sdf(p, [0, -0.8, 0], [0, 0.8, 0], 0.2)
-        return np.minimum(a, b)
-
-    return shapes.implicit_mesh(sdf, [-1.1, -1.1, -0.3], [1.1, 1.1, 0.3], resolution,
-                                relax_steps=shapes.FIGURE_RELAX_STEPS)
-
-
 def ladder(max_vertices: int):
     """(label, vertices, faces) of every rung up to ``max_vertices``."""
-    cases = [("crossed cylinders (seed Table 1)", *crossed_cylinders())]
+    table1 = shapes.crossed_cylinders()
+    cases = [("crossed cylinders (seed Table 1)", table1.vertices, table1.faces)]
     for res in (44, 88, 140, 280):
         n_est = 5300 * (res / 44) ** 2
         if n_est > max_vertices:

@@ -947,6 +947,29 @@ def y_shape(resolution: int = 46, relax_steps: int = FIGURE_RELAX_STEPS) -> Figu
     return _build("y_shape", parts, 0.06, resolution, 3, 0, relax_steps)
 
 
+def crossed_cylinders(resolution: int = 31, relax_steps: int = FIGURE_RELAX_STEPS) -> Figure:
+    """Two equal capsules (radius 0.2, length 2) crossing at right angles at their middles.
+
+    The seed's Table 1 model ("crossed cylinders", 3,660 vertices there); the default resolution
+    gives 3,518 vertices. The union is sharp (no blend): its X-junction is where Laplacian
+    contraction tends to split one branching point into two.
+
+    Returns
+    -------
+    Figure
+        ``limbs=4``, ``genus=0``; the two cylinder axes.
+
+    Examples
+    --------
+    >>> crossed_cylinders().limbs
+    4
+    """
+    _check_resolution("crossed_cylinders", resolution)
+    parts = [_Tube((-0.8, 0.0, 0.0), (0.8, 0.0, 0.0), 0.2, 0.2),
+             _Tube((0.0, -0.8, 0.0), (0.0, 0.8, 0.0), 0.2, 0.2)]
+    return _build("crossed_cylinders", parts, 0.0, resolution, 4, 0, relax_steps)
+
+
 def cross(resolution: int = 46, relax_steps: int = FIGURE_RELAX_STEPS) -> Figure:
     """A plus sign of four arms of unequal length meeting at the origin.
 

@@ -171,3 +171,4 @@ def test_centre_in_sections_moves_an_offset_chain_onto_the_axis():
     assert np.median(axis_error(out.nodes, fig.axes, fig.axis_radii)) < 0.1
     np.testing.assert_array_equal(out.vertex_node, skel.vertex_node)
     assert g.face_tree().inside(out.nodes).all()
+

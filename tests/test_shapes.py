@@ -5,7 +5,7 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
-from jaxskel import shapes
+from jaxskel import quality, shapes
 from jaxskel.errors import InputError
 
 
@@ -275,3 +275,10 @@ def test_demo_figure():
     fig = shapes.demo_figure()
     assert fig.name == "quadruped" and fig.limbs == 6 and fig.genus == 0
     assert 4000 <= len(fig.vertices) <= 6000
+
+
+def test_crossed_cylinders_is_the_seed_table_1_model():
+    f = shapes.crossed_cylinders()
+    assert 3000 < len(f.vertices) < 4500  # the seed's model has 3,660 vertices
+    assert quality.is_closed_manifold(f.faces) and quality.genus(f.faces, len(f.vertices)) == 0
+    assert f.limbs == 4 and len(f.axes) == 2
