@@ -105,19 +105,25 @@ class MeshGraph:
         """The :class:`jaxskel.bvh.FaceTree` of the faces, in the input's units (built once)."""
         return self._tree
 
+    @cached_property
+    def orientation(self) -> float:
+        """+1 when the stored triangles face outwards (positive enclosed volume), else -1."""
+        v, f = self.positions, self.faces
+        volume = np.einsum("ij,ij->", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])) / 6.0
+        return 1.0 if volume >= 0 else -1.0
+
     def inward_normals(self) -> np.ndarray:
         """(n, 3) unit area-weighted vertex normals pointing into the model, in the input's frame.
 
-        "Into" is decided by the sign of the enclosed volume, so a closed mesh stored with
-        inward-facing triangles gets the same normals as its outward-facing copy.
+        "Into" is decided by :attr:`orientation`, so a closed mesh stored with inward-facing
+        triangles gets the same normals as its outward-facing copy.
         """
         v, f = self.positions, self.faces
         fn = 0.5 * np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
         vn = np.zeros_like(v)
         for c in range(3):
             np.add.at(vn, f[:, c], fn)
-        volume = np.einsum("ij,ij->", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])) / 6.0
-        vn *= -1.0 if volume >= 0 else 1.0
+        vn *= -self.orientation
         norm = np.linalg.norm(vn, axis=1, keepdims=True)
         return np.where(norm > 0, vn / np.where(norm > 0, norm, 1.0), 0.0)
 

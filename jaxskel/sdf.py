@@ -111,8 +111,8 @@ def graph_sdf(graph, rays: int = C.SDF_RAYS, opening_degrees: float = C.SDF_OPEN
     f = graph.faces
     pv = v[f]
     fn = np.cross(pv[:, 1] - pv[:, 0], pv[:, 2] - pv[:, 0])
-    # Outward face normals: flip if the mesh is stored inside out (inward_normals did the same).
-    sign = -1.0 if np.einsum("ij,ij->", n_in, _vertex_outward(v, f)) > 0 else 1.0
+    # Outward face normals: flipped if the mesh is stored inside out.
+    sign = graph.orientation
     hit = np.isfinite(t)
     facing = np.zeros(len(t), bool)
     facing[hit] = sign * np.einsum("ij,ij->i", fn[face[hit]], d[hit]) > 0
@@ -134,15 +134,6 @@ def graph_sdf(graph, rays: int = C.SDF_RAYS, opening_degrees: float = C.SDF_OPEN
     ok = wsum > 0
     fallback = float(np.median(sdf[ok])) if ok.any() else tree.diagonal
     return np.where(ok, sdf, fallback)
-
-
-def _vertex_outward(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals of the faces as stored (orientation not checked)."""
-    fn = 0.5 * np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    out = np.zeros_like(v)
-    for c in range(3):
-        np.add.at(out, f[:, c], fn)
-    return out
 
 
 def shape_diameter(source, rays: int = C.SDF_RAYS,
