@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FaceTree"]
+__all__ = ["FaceTree", "perpendicular_basis"]
 
 # Faces per leaf and children per internal node of the hierarchy. Eight keeps the per-level
 # fan-out small while the tree stays shallow (a 200k-face mesh has five levels).
@@ -36,6 +36,16 @@ _BOX_INFLATE_RELATIVE = 1e-9
 _WINDING_BETA = 2.0
 # Guard for divisions by lengths and areas.
 _TINY = 1e-300
+
+
+def perpendicular_basis(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors ``u, w`` (rows) spanning the plane perpendicular to each unit vector of
+    ``t`` (m, 3), with ``(u, w, t)`` right-handed: the frame for rays cast around a direction."""
+    helper = np.zeros_like(t)
+    helper[np.arange(len(t)), np.argmin(np.abs(t), axis=1)] = 1.0
+    u = np.cross(t, helper)
+    u /= np.maximum(np.linalg.norm(u, axis=1), _TINY)[:, None]
+    return u, np.cross(t, u)
 
 
 def _diagonal(vertices: np.ndarray) -> float:

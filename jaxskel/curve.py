@@ -528,7 +528,7 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
     """
     from scipy.spatial import cKDTree
 
-    from .quality import _perpendicular_basis
+    from .bvh import perpendicular_basis
 
     nodes = skel.nodes.copy()
     deg = skel.degree
@@ -571,7 +571,7 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
         t = nodes[next_] - nodes[prev_]
         tn = np.linalg.norm(t, axis=1)
         t = t / np.where(tn > 0, tn, 1.0)[:, None]
-        u, w = _perpendicular_basis(t)
+        u, w = perpendicular_basis(t)
         dirs = np.cos(angle)[None, :, None] * u[:, None] + np.sin(angle)[None, :, None] * w[:, None]
         asym, shift = cast(nodes[mid], dirs)
         cap = 0.5 * skel.radii[mid]

@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .bvh import _MAX_PAIRS, _WINDING_BETA, FaceTree, _diagonal
+from .bvh import _MAX_PAIRS, _WINDING_BETA, FaceTree, _diagonal, perpendicular_basis
 from .errors import InputError
 
 __all__ = [
@@ -538,15 +538,6 @@ def inside_fraction(vertices, faces, nodes, edges, spacing: float | None = None)
     return float(np.mean(np.abs(FaceTree(v, f).winding(points, _WINDING_BETA)) > 0.5))
 
 
-def _perpendicular_basis(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit vectors spanning the plane perpendicular to each unit tangent (rows)."""
-    helper = np.zeros_like(t)
-    helper[np.arange(len(t)), np.argmin(np.abs(t), axis=1)] = 1.0
-    u = np.cross(t, helper)
-    u /= np.maximum(np.linalg.norm(u, axis=1), _TINY)[:, None]
-    return u, np.cross(t, u)
-
-
 def centredness(
     vertices,
     faces,
@@ -619,7 +610,7 @@ def _centredness(tree, x, e, points, tangents, is_in, n_pairs, junction_radius):
     valid = np.zeros(m, dtype=bool)
     if len(todo) == 0:
         return values, valid
-    u, w = _perpendicular_basis(tangents[todo])
+    u, w = perpendicular_basis(tangents[todo])
     angle = np.pi * np.arange(n_pairs) / n_pairs
     # (s, k, 3) directions for the s samples and k pairs, then both signs.
     dirs = np.cos(angle)[None, :, None] * u[:, None, :] + np.sin(angle)[None, :, None] * w[:, None]

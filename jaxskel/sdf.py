@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import constants as C
+from .bvh import perpendicular_basis
 
 __all__ = ["cone_directions", "graph_sdf", "shape_diameter"]
 
@@ -59,16 +60,6 @@ def _weighted_quantile(x: np.ndarray, w: np.ndarray, q: float) -> np.ndarray:
     return xs[np.arange(len(x)), idx]
 
 
-def _frames(normals: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) rotations whose third column is each unit normal."""
-    helper = np.zeros_like(normals)
-    helper[np.arange(len(normals)), np.argmin(np.abs(normals), axis=1)] = 1.0
-    u = np.cross(normals, helper)
-    u /= np.maximum(np.linalg.norm(u, axis=1), 1e-300)[:, None]
-    w = np.cross(normals, u)
-    return np.stack([u, w, normals], axis=2)
-
-
 def graph_sdf(graph, rays: int = C.SDF_RAYS, opening_degrees: float = C.SDF_OPENING_DEGREES
               ) -> np.ndarray:
     """SDF at the vertices of a :class:`~jaxskel.meshgraph.MeshGraph`, in the input's units.
@@ -101,7 +92,7 @@ def graph_sdf(graph, rays: int = C.SDF_RAYS, opening_degrees: float = C.SDF_OPEN
     v = graph.vertices
     n_in = graph.inward_normals()
     dirs, angles = cone_directions(rays, opening_degrees)
-    frames = _frames(n_in)
+    frames = np.stack([*perpendicular_basis(n_in), n_in], axis=2)   # (n, 3, 3), axis = n
     world = np.einsum("nij,rj->nri", frames, dirs)          # (n, rays, 3)
     m = len(v)
     nudge = 1e-9 * tree.diagonal

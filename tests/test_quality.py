@@ -1,3 +1,4 @@
+
 """Tests for jaxskel.quality: analytic cases for every skeleton quality figure."""
 
 import numpy as np
@@ -5,6 +6,7 @@ import pytest
 import trimesh
 
 from jaxskel import quality
+from jaxskel.bvh import perpendicular_basis
 from jaxskel.errors import InputError
 
 RNG_SEED = 0
@@ -200,7 +202,7 @@ def test_centredness_on_and_off_axis(cylinder):
     delta = 0.4
     values, valid = quality.centredness(v, f, [[delta, 0, -1.5], [delta, 0, 1.5]], [[0, 1]])
     assert valid.all()
-    u, _ = quality._perpendicular_basis(np.array([[0.0, 0.0, 1.0]]))
+    u, _ = perpendicular_basis(np.array([[0.0, 0.0, 1.0]]))
     theta0 = np.arctan2(u[0, 1], u[0, 0])
     theta = theta0 + np.pi * np.arange(4) / 4
     expected = np.mean(np.abs(delta * np.cos(theta)) / np.sqrt(1 - (delta * np.sin(theta)) ** 2))
