@@ -14,8 +14,9 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="jaxskel", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
 
-    sk = sub.add_parser("skeletonize", help="extract the curve skeleton of a mesh")
-    sk.add_argument("input", help="mesh file (OBJ, PLY, OFF, STL, GLB, ...)")
+    sk = sub.add_parser("skeletonize", help="extract the curve skeleton of a mesh or point cloud")
+    sk.add_argument("input", help="mesh (OBJ, PLY, OFF, STL, GLB, MEDIT .mesh, ...) or point "
+                                  "cloud (XYZ, TXT, CSV, PTS, NPY, PLY without faces)")
     sk.add_argument("-o", "--output", required=True, help="skeleton JSON to write")
     sk.add_argument("--obj", help="also write the skeleton as an OBJ polyline")
     sk.add_argument("--preview", help="also write a PNG preview (three views)")
@@ -25,7 +26,16 @@ def _parser() -> argparse.ArgumentParser:
                     help="do not join nearly touching components")
     sk.add_argument("--max-vertices", type=int, default=None, metavar="N",
                     help="contract a decimated copy of meshes with more vertices (default "
-                         "10000, needs jaxskel[large]); 0 keeps full resolution")
+                         "10000, needs jaxskel[large]) and subsample larger clouds; 0 keeps "
+                         "full resolution")
+    path = sk.add_mutually_exclusive_group()
+    path.add_argument("--points", action="store_true",
+                      help="take the point path on a mesh's vertices (by default only meshes "
+                           "that are not closed manifolds do)")
+    path.add_argument("--mesh", action="store_true",
+                      help="take the mesh path even on open or non-manifold meshes")
+    sk.add_argument("-k", type=int, default=None,
+                    help="neighbours per point on the point path (default 0.02·n in [8, 12])")
     sk.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
 
     demo = sub.add_parser("demo", help="skeletonize the bundled example figure")
@@ -70,7 +80,9 @@ def main(argv: list[str] | None = None) -> int:
         from jaxskel.constants import SKELETON_MAX_VERTICES
 
         cap = SKELETON_MAX_VERTICES if args.max_vertices is None else args.max_vertices
-        graph = jaxskel.load(args.input, bridge=not args.no_bridge, max_vertices=cap or None)
+        points = True if args.points else False if args.mesh else "auto"
+        graph = jaxskel.load(args.input, bridge=not args.no_bridge, max_vertices=cap or None,
+                             points=points, k=args.k)
         skel = jaxskel.skeletonize(graph, segments=args.segments, quiet=args.quiet)
         _write(skel, graph.vertices, graph.faces, args.output, args.obj, args.preview)
         return 0

@@ -20,6 +20,16 @@ BRIDGE_WEIGHT = 2.0 / 3.0**0.5
 #: ends is a spurious connection (seed §3.1) and its faces are dropped.
 SPURIOUS_EDGE_RELATIVE = 12.0
 
+#: Point clouds (cloud.py): the seed's neighbourhood size k = 0.02·n, clamped to this range.
+CLOUD_K_MIN = 8
+CLOUD_K_MAX = 12
+#: A point whose mean distance to its k neighbours exceeds this multiple of the median of its
+#: neighbours' own is an outlier (a local outlier factor): kept out of the neighbourhoods and
+#: mapped to its nearest inlier. Density changes of 4:1 in area change the factor by about 2.
+CLOUD_OUTLIER_FACTOR = 3.0
+#: The point path on a mesh samples its faces so that at least this many points cover it.
+CLOUD_MIN_POINTS = 1000
+
 #: skeletonize contracts a decimated copy of meshes with more vertices than this (decimate.py).
 #: Measured on the quadruped and a subdivided camel: see the README's speed table.
 SKELETON_MAX_VERTICES = 10_000

@@ -296,6 +296,9 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
         wl_next = jnp.where(done, wl, jnp.minimum(wl * p.sl, wl_init * C.WL_CAP_FACTOR))
         area_safe = jnp.maximum(area, area0 / C.WH_CAP**2 + C.TINY)
         growth = (jnp.where(vmask, area0, 1.0) / area_safe) ** p.wh_exponent
+        # A point with no triangle around it (a degenerate cloud neighbourhood) has no area to
+        # follow: it keeps W_H⁰.
+        growth = jnp.where(area0 > C.TINY, growth, 1.0)
         wh_new = jnp.minimum(p.wh0 * growth, C.WH_CAP)
         wh_next = jnp.where(done, wh, jnp.where(vmask, wh_new, p.wh0))
         done = done | stop_now

@@ -1,7 +1,9 @@
-"""HOST input: read meshes from files and in-memory objects into plain numpy arrays.
+"""HOST input: read meshes and point clouds from files and in-memory objects into numpy arrays.
 
-Every reader returns ``(vertices (N, 3) float64, faces (F, 3) int64)`` in the input's own
-vertex order and units; cleaning happens later, in :mod:`jaxskel.meshgraph`.
+:func:`read_mesh` returns ``(vertices (N, 3) float64, faces (F, 3) int64)`` and
+:func:`read_points` ``(points (N, 3) float64, normals (N, 3) float64 or None)``, in the input's
+own order and units; cleaning happens later, in :mod:`jaxskel.meshgraph` and
+:mod:`jaxskel.cloud`.
 """
 
 from __future__ import annotations
@@ -26,12 +28,216 @@ def _from_trimesh(obj, where: str) -> tuple[np.ndarray, np.ndarray]:
         obj = trimesh.util.concatenate(geoms)
     if isinstance(obj, trimesh.PointCloud):
         raise InputError(
-            f"{where}: this is a point cloud with no faces; contraction here needs a triangle "
-            "mesh. Reconstruct a surface from the points first."
+            f"{where}: this is a point cloud with no faces; jaxskel.load reads it as a cloud, "
+            "read_mesh needs triangles."
         )
     if not isinstance(obj, trimesh.Trimesh):
         raise InputError(f"{where}: cannot read a {type(obj).__name__} as a triangle mesh.")
     return np.asarray(obj.vertices, dtype=np.float64), np.asarray(obj.faces, dtype=np.int64)
+
+
+#: Suffixes read as point clouds: text with 3 or more columns (x y z [nx ny nz] [...]), and
+#: NumPy arrays of shape (N, 3) or (N, 6).
+POINT_SUFFIXES = (".xyz", ".txt", ".csv", ".pts", ".asc", ".npy")
+
+
+def check_finite(array: np.ndarray, what: str, where: str) -> None:
+    """Raise InputError naming the rows of an (N, 3) array that hold NaN or inf.
+
+    ``what`` names one row: "vertex" or "point".
+    """
+    bad = ~np.isfinite(array).all(axis=1)
+    if bad.any():
+        many = {"vertex": "vertices"}.get(what, what + "s")
+        raise InputError(
+            f"{where}: {int(bad.sum())} {many} have NaN or inf coordinates (first: {what} "
+            f"{int(np.flatnonzero(bad)[0])}). Remove or repair them before skeletonizing."
+        )
+
+
+def _split_columns(table: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """xyz and, when columns 3-5 hold unit vectors, normals."""
+    if table.ndim != 2 or table.shape[1] < 3:
+        raise InputError(
+            f"{where}: a point cloud needs at least 3 columns (x y z), got shape {table.shape}."
+        )
+    points = np.ascontiguousarray(table[:, :3], dtype=np.float64)
+    normals = None
+    if table.shape[1] >= 6:
+        cand = np.asarray(table[:, 3:6], dtype=np.float64)
+        length = np.linalg.norm(cand, axis=1)
+        # Colours (0-255) are not normals: take columns 3-5 only if nearly all are unit length.
+        if np.all(np.isfinite(length)) and np.mean(np.abs(length - 1.0) < 0.05) > 0.95 and \
+                np.all(length > 0):
+            normals = cand
+    return points, normals
+
+
+def _read_table(path: Path, where: str) -> np.ndarray:
+    if path.suffix.lower() == ".npy":
+        try:
+            return np.load(path, allow_pickle=False)
+        except Exception as exc:
+            raise InputError(f"{where}: not a readable .npy array ({exc}).") from exc
+    rows = []
+    with open(path, encoding="utf-8", errors="replace") as fh:
+        for line in fh:
+            fields = line.replace(",", " ").replace(";", " ").split()
+            if not fields or fields[0].startswith(("#", "//")):
+                continue
+            try:
+                rows.append([float(v) for v in fields])
+            except ValueError:
+                if rows:  # a header is allowed before the numbers, nothing after them
+                    raise InputError(
+                        f"{where}: line {line.strip()[:40]!r} is not numeric; a point cloud "
+                        "file holds one point per line, x y z first."
+                    ) from None
+    if not rows:
+        raise InputError(f"{where}: the file holds no points.")
+    width = min(len(r) for r in rows)
+    return np.array([r[:width] for r in rows], dtype=np.float64)
+
+
+def is_point_source(source) -> bool:
+    """True for inputs that are point clouds by their type or file suffix (PLY files without
+    faces are recognised only once read: see :func:`read_points`)."""
+    if isinstance(source, trimesh.PointCloud):
+        return True
+    if isinstance(source, (str, os.PathLike)):
+        return Path(source).suffix.lower() in POINT_SUFFIXES
+    if isinstance(source, np.ndarray):
+        return source.ndim == 2 and source.shape[1] in (3, 6)
+    return False
+
+
+def read_points(source, name: str = "jaxskel.load"):
+    """Read a point cloud.
+
+    Parameters
+    ----------
+    source : path, trimesh.PointCloud or (N, 3) / (N, 6) array
+        Text files (``.xyz .txt .csv .pts .asc``: one point per line, x y z first, optionally
+        normals in columns 4-6; commas, semicolons or spaces), ``.npy`` arrays, and any file
+        trimesh reads as points (a PLY with no faces).
+    name : str
+        The public call, used in error messages.
+
+    Returns
+    -------
+    points : (N, 3) float64
+    normals : (N, 3) float64 or None
+        Taken from columns 4-6 when they hold unit vectors.
+
+    Raises
+    ------
+    InputError
+        Unreadable, empty or non-numeric file, fewer than 3 columns, NaN or inf coordinates.
+    """
+    where = name
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        where = f"{name}({str(path)!r})"
+        if not path.is_file():
+            raise InputError(f"{where}: no such file. Check the path.")
+        if path.stat().st_size == 0:
+            raise InputError(f"{where}: the file is empty.")
+        if path.suffix.lower() in POINT_SUFFIXES:
+            points, normals = _split_columns(_read_table(path, where), where)
+        else:
+            try:
+                obj = trimesh.load(str(path), process=False, maintain_order=True)
+            except Exception as exc:
+                raise InputError(f"{where}: the file could not be read ({exc}).") from exc
+            if not isinstance(obj, trimesh.PointCloud):
+                raise InputError(f"{where}: the file holds a mesh, not a point cloud.")
+            points, normals = np.asarray(obj.vertices, dtype=np.float64), None
+    elif isinstance(source, trimesh.PointCloud):
+        points, normals = np.asarray(source.vertices, dtype=np.float64), None
+    else:
+        points, normals = _split_columns(np.asarray(source, dtype=np.float64), where)
+    if len(points) == 0:
+        raise InputError(f"{where}: the point cloud is empty.")
+    check_finite(points, "point", where)
+    return points, normals
+
+
+def read(source, name: str = "jaxskel.load"):
+    """Read a mesh or a point cloud, whichever the source holds.
+
+    Returns
+    -------
+    ("mesh", vertices (N, 3), faces (F, 3)) or ("points", points (N, 3), normals (N, 3) or None)
+    """
+    if is_point_source(source):
+        return ("points", *read_points(source, name))
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        where = f"{name}({str(path)!r})"
+        obj = _load_file(path, where)
+        if isinstance(obj, trimesh.PointCloud) or (
+                isinstance(obj, trimesh.Scene) and obj.geometry
+                and all(isinstance(g, trimesh.PointCloud) for g in obj.geometry.values())):
+            if isinstance(obj, trimesh.Scene):
+                obj = trimesh.PointCloud(np.concatenate([g.vertices for g in obj.dump()]))
+            return ("points", *read_points(obj, where))
+        return ("mesh", *validate(*_from_trimesh(obj, where), where))
+    return ("mesh", *read_mesh(source, name))
+
+
+def _read_medit(path: Path, where: str) -> trimesh.Trimesh:
+    """A MEDIT ``.mesh`` file (libigl, TetGen): its triangles, or the boundary of its tets."""
+    tokens = path.read_text(encoding="utf-8", errors="replace").split()
+    sections: dict[str, np.ndarray] = {}
+    widths = {"Vertices": 4, "Triangles": 4, "Tetrahedra": 5}  # each row ends with a label
+    i = 0
+    try:
+        while i < len(tokens):
+            key = tokens[i]
+            if key in widths:
+                count, w = int(tokens[i + 1]), widths[key]
+                rows = np.array(tokens[i + 2:i + 2 + count * w], dtype=np.float64)
+                sections[key] = rows.reshape(count, w)[:, : w - 1]
+                i += 2 + count * w
+            elif key == "Dimension":
+                i += 2
+            else:
+                i += 1
+    except (ValueError, IndexError) as exc:
+        raise InputError(f"{where}: not a readable MEDIT .mesh file ({exc}).") from exc
+    if "Vertices" not in sections:
+        raise InputError(f"{where}: the MEDIT file has no Vertices section.")
+    vertices = sections["Vertices"]
+    if "Triangles" in sections:
+        faces = sections["Triangles"].astype(np.int64) - 1
+    elif "Tetrahedra" in sections:
+        tets = sections["Tetrahedra"].astype(np.int64) - 1
+        # The boundary: tet faces that belong to one tet only, oriented outwards.
+        tri = np.concatenate([tets[:, [0, 2, 1]], tets[:, [0, 1, 3]], tets[:, [0, 3, 2]],
+                              tets[:, [1, 2, 3]]])
+        _, inverse, count = np.unique(np.sort(tri, axis=1), axis=0, return_inverse=True,
+                                      return_counts=True)
+        faces = tri[count[inverse.ravel()] == 1]
+    else:
+        faces = np.zeros((0, 3), np.int64)
+    return trimesh.Trimesh(vertices, faces, process=False)
+
+
+def _load_file(path: Path, where: str):
+    if not path.is_file():
+        raise InputError(f"{where}: no such file. Check the path.")
+    if path.stat().st_size == 0:
+        raise InputError(f"{where}: the file is empty.")
+    if path.suffix.lower() == ".mesh":
+        return _read_medit(path, where)
+    try:
+        # process=False keeps the file's vertex order, so vertex_node indexes the input.
+        return trimesh.load(str(path), process=False, maintain_order=True)
+    except Exception as exc:  # trimesh raises many types for bad files
+        raise InputError(
+            f"{where}: the file could not be read as a mesh ({exc}). "
+            "Use a mesh format trimesh reads (OBJ, PLY, OFF, STL, GLB) or MEDIT .mesh."
+        ) from exc
 
 
 def read_mesh(source, name: str = "jaxskel.load") -> tuple[np.ndarray, np.ndarray]:
@@ -58,18 +264,7 @@ def read_mesh(source, name: str = "jaxskel.load") -> tuple[np.ndarray, np.ndarra
     """
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
-        if not path.is_file():
-            raise InputError(f"{name}({str(path)!r}): no such file. Check the path.")
-        if path.stat().st_size == 0:
-            raise InputError(f"{name}({str(path)!r}): the file is empty.")
-        try:
-            # process=False keeps the file's vertex order, so vertex_node indexes the input.
-            obj = trimesh.load(str(path), process=False, maintain_order=True)
-        except Exception as exc:  # trimesh raises many types for bad files
-            raise InputError(
-                f"{name}({str(path)!r}): the file could not be read as a mesh ({exc}). "
-                "Use a mesh format trimesh reads (OBJ, PLY, OFF, STL, GLB)."
-            ) from exc
+        obj = _load_file(path, f"{name}({str(path)!r})")
         vertices, faces = _from_trimesh(obj, f"{name}({str(path)!r})")
     elif isinstance(source, (trimesh.Trimesh, trimesh.Scene, trimesh.PointCloud)):
         vertices, faces = _from_trimesh(source, name)
@@ -102,17 +297,12 @@ def validate(vertices: np.ndarray, faces: np.ndarray, name: str) -> tuple[np.nda
         raise InputError(f"{name}: the mesh has no vertices.")
     if faces.size == 0:
         raise InputError(
-            f"{name}: the mesh has no faces. Contraction needs triangles; for a point cloud use a "
-            "mesh reconstructed from it."
+            f"{name}: the mesh has no faces. Pass the vertices alone, as an (N, 3) array, to "
+            "skeletonize them as a point cloud."
         )
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise InputError(f"{name}: faces must have shape (F, 3) (triangles), got {faces.shape}.")
-    bad = ~np.isfinite(vertices).all(axis=1)
-    if bad.any():
-        raise InputError(
-            f"{name}: {int(bad.sum())} vertices have NaN or inf coordinates (first: vertex "
-            f"{int(np.flatnonzero(bad)[0])}). Remove or repair them before skeletonizing."
-        )
+    check_finite(vertices, "vertex", name)
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise InputError(
             f"{name}: face indices must lie in [0, {len(vertices) - 1}], found "

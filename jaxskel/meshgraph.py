@@ -22,7 +22,7 @@ from scipy.spatial import cKDTree
 
 from . import constants as C
 from .errors import InputError
-from .io import read_mesh
+from .io import read
 
 #: At most this many triangles per edge contribute opposite angles; the rest of a non-manifold
 #: fan is ignored (such inputs are better served by the point path).
@@ -59,6 +59,13 @@ class MeshGraph:
         Edges added between nearly touching components.
     report : dict
         What cleaning did: counts of welded, degenerate, duplicate, spurious-edge faces, components.
+        Point clouds (:mod:`jaxskel.cloud`) have ``report["cloud"] = True``.
+    normals : (n, 3) float64 or None
+        Outward unit normals of a point cloud's points (None for meshes, whose normals come
+        from the faces).
+    outliers : (N,) bool or None
+        Input points a point cloud left out of its neighbourhoods as outliers; they map to the
+        graph vertex of their nearest inlier but do not shape the skeleton.
     """
 
     positions: np.ndarray
@@ -74,6 +81,8 @@ class MeshGraph:
     vertex_of_input: np.ndarray
     bridges: np.ndarray
     report: dict = field(default_factory=dict)
+    normals: np.ndarray | None = None
+    outliers: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -118,6 +127,8 @@ class MeshGraph:
         "Into" is decided by :attr:`orientation`, so a closed mesh stored with inward-facing
         triangles gets the same normals as its outward-facing copy.
         """
+        if self.normals is not None:
+            return -self.normals
         v, f = self.positions, self.faces
         fn = 0.5 * np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
         vn = np.zeros_like(v)
@@ -357,26 +368,39 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
     )
 
 
-def load(source, *, bridge: bool = True, max_vertices: int | None = None) -> MeshGraph:
-    """Read and convert any triangle mesh into a :class:`MeshGraph`.
+def load(source, *, bridge: bool = True, max_vertices: int | None = None, points="auto",
+         k: int | None = None) -> MeshGraph:
+    """Read and convert any mesh or point cloud into a :class:`MeshGraph`.
 
     Parameters
     ----------
-    source : path, trimesh.Trimesh, (vertices (N, 3), faces (F, 3)) or MeshGraph
+    source : path, trimesh.Trimesh, trimesh.PointCloud, (vertices, faces), (N, 3) array or MeshGraph
+        Meshes in any format trimesh reads; point clouds as ``.xyz .txt .csv .pts .asc .npy``,
+        a PLY without faces, or an array (see :func:`jaxskel.io.read_points`).
     bridge : bool
-        Join components that nearly touch (gap below half the local edge length).
+        Join mesh components that nearly touch (gap below half the local edge length).
     max_vertices : int, optional
-        Decimate larger meshes to about this many vertices (needs ``jaxskel[large]``); by
-        default the graph keeps every vertex.
+        Decimate larger meshes to about this many vertices (needs ``jaxskel[large]``), and
+        subsample larger point clouds to at most this many points; by default the graph keeps
+        every vertex.
+    points : "auto", True or False
+        How to treat a mesh: ``"auto"`` (default) takes the point path (:mod:`jaxskel.cloud`)
+        for a mesh that is not a closed manifold after cleaning (open, non-manifold,
+        multi-component, soup) and the mesh path otherwise; True always takes the point path
+        on the mesh's vertices, False never. Point clouds always take the point path.
+    k : int, optional
+        Neighbours per point on the point path (default ``0.02·n`` clamped to [8, 12]).
 
     Returns
     -------
     MeshGraph
+        ``report["cloud"]`` tells which path was taken.
 
     Raises
     ------
     InputError
-        On unreadable or empty input, missing faces, non-finite coordinates, bad indices.
+        On unreadable or empty input, missing faces, non-finite coordinates, bad indices, too
+        few points.
 
     Examples
     --------
@@ -385,7 +409,32 @@ def load(source, *, bridge: bool = True, max_vertices: int | None = None) -> Mes
     >>> g.positions.shape, g.ring.shape[0]
     ((162, 3), 162)
     """
+    from .cloud import cloud_graph, mesh_cloud
+
     if isinstance(source, MeshGraph):
         return source
-    vertices, faces = read_mesh(source, "jaxskel.load")
-    return build(vertices, faces, bridge=bridge, max_vertices=max_vertices)
+    if points not in ("auto", True, False):
+        raise InputError(f"jaxskel.load(points={points!r}): use 'auto', True or False.")
+    kind, a, b = read(source, "jaxskel.load")
+    if kind == "points":
+        if points is False:
+            raise InputError("jaxskel.load(points=False): the input is a point cloud, which "
+                             "has no faces for the mesh path; leave points='auto'.")
+        return cloud_graph(a, b, k=k, max_points=max_vertices)
+    if points is True:
+        return mesh_cloud(a, b, k=k, max_points=max_vertices)
+    try:
+        graph = build(a, b, bridge=bridge, max_vertices=max_vertices)
+    except InputError as exc:
+        diag = float(np.linalg.norm(np.ptp(a, axis=0)))
+        if points is False or "no usable triangle" not in str(exc) or \
+                _face_areas(a, b).sum() <= C.DEGENERATE_AREA_RELATIVE * diag**2:
+            raise
+        # Every face was dropped as degenerate or spurious (slivers of a CAD mesh, a soup of
+        # long triangles): the point path still has the vertices and the faces' area.
+        return mesh_cloud(a, b, k=k, max_points=max_vertices,
+                          report={"mesh_report": {"error": str(exc)}})
+    if points == "auto" and not graph.report.get("closed"):
+        return mesh_cloud(a, b, k=k, max_points=max_vertices,
+                          report={"mesh_report": graph.report})
+    return graph

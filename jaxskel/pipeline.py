@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import jax
 import numpy as np
+from scipy.spatial import cKDTree
 
 from . import constants as C
 from .contraction import REASONS, ContractionParams, contract
@@ -39,6 +40,19 @@ class Progress:
             print(f"[jaxskel] {message}", file=self.stream or sys.stderr, flush=True)  # noqa: T201
 
 
+def _plain(value):
+    """A report value as JSON-ready Python (bools, ints, floats, strings, dicts)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    return str(value)
+
+
 def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple[Skeleton, dict]:
     """Connectivity surgery on a contracted graph, then refinement, merging and pruning.
 
@@ -61,6 +75,9 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple
     nodes_in = graph.to_input_units(nodes)
     vertex_node = col.node_of_vertex[graph.vertex_of_input]
     points = graph.input_vertices
+    outliers = graph.outliers if graph.outliers is not None and graph.outliers.any() else None
+    if outliers is not None:  # a cloud's outliers do not shape the skeleton
+        vertex_node, points = vertex_node[~outliers], points[~outliers]
     base = Skeleton.from_graph(nodes_in, col.edges, vertex_node, points)
     info = {"collapse_rounds": int(col.rounds), "nodes_collapsed": len(col.nodes)}
     nodes_in, edges, vertex_node, radii = merge_close(base.nodes, base.edges, base.vertex_node,
@@ -74,7 +91,8 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple
     face_area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
                                      axis=1)
     area = np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=graph.n)
-    centred = recentre(skel, points, weights=area[graph.vertex_of_input], smoothing=0.5)
+    of_point = graph.vertex_of_input if outliers is None else graph.vertex_of_input[~outliers]
+    centred = recentre(skel, points, weights=area[of_point], smoothing=0.5)
     if graph.report.get("closed"):
         tree = graph.face_tree()
         # Keep a centred node only where it stays inside the model.
@@ -88,17 +106,26 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple
                                      C.CONTAIN_SPACING * graph.diagonal)
         info.update(contained)
     info["nodes"] = len(nodes_in)
+    if outliers is not None:
+        # Each outlier takes the node of its nearest inlier.
+        full = np.empty(len(outliers), dtype=centred.vertex_node.dtype)
+        full[~outliers] = centred.vertex_node
+        full[outliers] = centred.vertex_node[cKDTree(points).query(
+            graph.input_vertices[outliers])[1]]
+        centred = centred.with_(vertex_node=full)
     return centred, info
 
 
 def skeletonize(source, params: ContractionParams | None = None, *, segments: bool = False,
                 quiet: bool = True, bridge: bool = True,
-                max_vertices: int | None = C.SKELETON_MAX_VERTICES) -> Skeleton:
+                max_vertices: int | None = C.SKELETON_MAX_VERTICES, points="auto",
+                k: int | None = None) -> Skeleton:
     """Extract the curve skeleton of a triangle mesh.
 
     Parameters
     ----------
-    source : path, trimesh.Trimesh, (vertices (N, 3), faces (F, 3)) or MeshGraph
+    source : path, trimesh.Trimesh, (vertices (N, 3), faces (F, 3)), point cloud or MeshGraph
+        Anything :func:`jaxskel.load` reads: meshes, and point clouds (files, arrays).
     params : ContractionParams, optional
     segments : bool
         Return the low-sampled segment skeleton (nodes at ends, junctions and bends only).
@@ -110,6 +137,11 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
         Contract a decimated copy of meshes with more vertices (``jaxskel[large]``); every
         input vertex is still mapped. None contracts at full resolution. Ignored when
         ``source`` is already a MeshGraph.
+    points : "auto", True or False
+        Mesh or point path (see :func:`jaxskel.load`): by default, closed manifold meshes take
+        the mesh path and everything else the point path.
+    k : int, optional
+        Neighbours per point on the point path.
 
     Returns
     -------
@@ -127,12 +159,17 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
     p = ContractionParams() if params is None else params
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    graph = load(source, bridge=bridge, max_vertices=max_vertices)
+    graph = load(source, bridge=bridge, max_vertices=max_vertices, points=points, k=k)
     timings["load"] = time.perf_counter() - t0
     coarse = (f" (decimated from {graph.report['decimated_from']})"
               if "decimated_from" in graph.report else "")
-    say(f"graph: {graph.n} vertices{coarse}, {len(graph.faces)} faces, "
-        f"{graph.report['components']} component(s), {graph.report['bridges']} bridge(s)")
+    if graph.report.get("cloud"):
+        say(f"cloud: {graph.n} points (k = {graph.report['k']}, {graph.report['normals']} "
+            f"normals), {len(graph.faces)} local Delaunay triangles, "
+            f"{graph.report['components']} component(s)")
+    else:
+        say(f"graph: {graph.n} vertices{coarse}, {len(graph.faces)} faces, "
+            f"{graph.report['components']} component(s), {graph.report['bridges']} bridge(s)")
 
     t = time.perf_counter()
     result = contract(graph, p)
@@ -166,8 +203,7 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
         "volume_ratio": [float(a) for a in np.asarray(hist.volume_ratio)[active]],
         "cg_iterations": [int(a) for a in np.asarray(hist.cg_iterations)[active]],
         "cg_residual": [float(a) for a in np.asarray(hist.cg_residual)[active]],
-        "graph": {k: (bool(v) if isinstance(v, (bool, np.bool_)) else int(v))
-                  for k, v in graph.report.items()},
+        "graph": _plain(graph.report),
         **info,
     }
     return skel.with_(params=p.to_dict(), timings=timings, diagnostics=diagnostics)

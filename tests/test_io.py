@@ -32,9 +32,10 @@ def test_unreadable_file(tmp_path):
 
 
 def test_no_faces(tmp_path):
+    # A mesh file without faces is a point cloud, here with too few points.
     p = tmp_path / "points.obj"
     p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
-    with pytest.raises(InputError, match="face"):
+    with pytest.raises(InputError, match="fewer than k"):
         jaxskel.load(p)
     with pytest.raises(InputError, match="no faces"):
         jaxskel.load((np.zeros((3, 3)), np.zeros((0, 3), int)))
@@ -89,3 +90,22 @@ def test_file_formats_roundtrip(tmp_path):
         m.export(p)
         g = jaxskel.load(p)
         assert g.n == len(m.vertices) and len(g.faces) == len(m.faces)
+
+
+def test_medit_mesh(tmp_path):
+    # A tetrahedron as MEDIT: once with its triangles, once as one tet (boundary extracted).
+    v = "Vertices\n4\n0 0 0 0\n1 0 0 0\n0 1 0 0\n0 0 1 0\n"
+    (tmp_path / "tri.mesh").write_text(
+        "MeshVersionFormatted 1\nDimension 3\n" + v
+        + "Triangles\n4\n1 3 2 0\n1 2 4 0\n1 4 3 0\n2 3 4 0\nEnd\n")
+    (tmp_path / "tet.mesh").write_text(
+        "MeshVersionFormatted 1\nDimension 3\n" + v + "Tetrahedra\n1\n1 2 3 4 0\nEnd\n")
+    from jaxskel.io import read
+    for name in ("tri.mesh", "tet.mesh"):
+        kind, vertices, faces = read(tmp_path / name)
+        assert kind == "mesh" and vertices.shape == (4, 3) and faces.shape == (4, 3)
+        mesh = trimesh.Trimesh(vertices, faces, process=False)
+        assert mesh.is_watertight and mesh.volume > 0, name
+    (tmp_path / "bad.mesh").write_text("Vertices\n3\n0 0 zero 0\n")
+    with pytest.raises(InputError, match="MEDIT"):
+        read(tmp_path / "bad.mesh")

@@ -1,0 +1,200 @@
+"""Point-cloud skeletons: sampled figures (clean and noisy), the real clouds, the messy meshes.
+
+One run prints, as markdown tables:
+
+1. every generated figure of :mod:`jaxskel.shapes`, sampled as a cloud of ``--points`` points
+   without and with Gaussian noise of 1% of its bounding-box diagonal, against the mesh path on
+   the same figure: cycle rank against genus, leaves against limbs, inside fraction and median
+   centredness measured against the source mesh (definitions in REFERENCE.md), wall time;
+2. the real point clouds of ``../shared/data/pointclouds``; for the WoodSKE tree branch, the
+   distance to its reference skeleton (two-sided, median and 95th percentile, as fractions of
+   the bounding-box diagonal);
+3. every mesh of ``../shared/data`` that is not a closed manifold (open, non-manifold,
+   multi-component, soups), which ``jaxskel.skeletonize`` sends down the point path: whether it
+   gives a skeleton, its size, and the time; ``--previews DIR`` writes a PNG of each.
+
+Usage::
+
+    python benchmarks/cloud_quality.py [--points 5000] [--noise 0.01] [--only NAME]
+        [--no-figures] [--no-real] [--no-messy] [--previews DIR] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+import jaxskel
+from jaxskel import quality
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".mesh")
+
+
+def sample(vertices, faces, n, noise, seed=0):
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    pts, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    rng = np.random.default_rng(seed)
+    return pts + rng.normal(scale=noise * np.linalg.norm(mesh.extents), size=pts.shape)
+
+
+def timed(source, **kw):
+    t = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        skel = jaxskel.skeletonize(source, **kw)
+    return skel, time.perf_counter() - t
+
+
+def figure_rows(args):
+    rows = []
+    for fig in jaxskel.shapes.figures():
+        if args.only and args.only not in fig.name:
+            continue
+        cases = [("mesh", (fig.vertices, fig.faces)),
+                 ("cloud", sample(fig.vertices, fig.faces, args.points, 0.0)),
+                 (f"cloud {100 * args.noise:g}% noise",
+                  sample(fig.vertices, fig.faces, args.points, args.noise))]
+        for kind, source in cases:
+            skel, seconds = timed(source)
+            s = quality.summarize(fig.vertices, fig.faces, skel.nodes, skel.edges)
+            rows.append({"figure": fig.name, "input": kind, "genus": fig.genus,
+                         "limbs": fig.limbs, "cycle_rank": s["cycle_rank"],
+                         "leaves": s["leaves"], "inside": s["inside"],
+                         "median_centredness": s["median_centredness"], "seconds": seconds,
+                         "finite": bool(np.isfinite(skel.nodes).all())})
+            r = rows[-1]
+            print(f"| {fig.name} | {kind} | {fig.genus} | {r['cycle_rank']} | {fig.limbs} | "
+                  f"{r['leaves']} | {r['inside']:.3f} | {r['median_centredness']:.3f} | "
+                  f"{seconds:.1f} |", flush=True)
+    return rows
+
+
+def _polyline_samples(skel, spacing):
+    pts, _, _ = quality.sample_edges(skel.nodes, skel.edges, spacing)
+    return pts if len(pts) else skel.nodes
+
+
+def real_rows(args):
+    rows = []
+    clouds = sorted((DATA / "pointclouds").rglob("*"))
+    reference = DATA / "pointclouds" / "woodske_tree" / "HS(SKE).txt"
+    for path in clouds:
+        if path.suffix.lower() not in (".xyz", ".csv", ".txt", ".ply") or path == reference \
+                or "LICENSE" in path.name:
+            continue
+        skel, seconds = timed(path)
+        pts = jaxskel.load(path, max_vertices=None).input_vertices
+        diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
+        row = {"cloud": str(path.relative_to(DATA)), "points": len(pts),
+               "nodes": len(skel.nodes), "cycle_rank": skel.cycle_rank,
+               "leaves": len(skel.leaves), "seconds": seconds,
+               "finite": bool(np.isfinite(skel.nodes).all())}
+        if path.name == "HS-SIWOOD.csv" and reference.is_file():
+            ref = np.loadtxt(reference)
+            ours = _polyline_samples(skel, 0.002 * diag)
+            to_ref = cKDTree(ref).query(ours)[0] / diag
+            from_ref = cKDTree(ours).query(ref)[0] / diag
+            row.update(to_reference_median=float(np.median(to_ref)),
+                       to_reference_p95=float(np.percentile(to_ref, 95)),
+                       reference_to_ours_median=float(np.median(from_ref)),
+                       reference_to_ours_p95=float(np.percentile(from_ref, 95)))
+        rows.append(row)
+        extra = ""
+        if "to_reference_median" in row:
+            extra = (f" ours→reference median {row['to_reference_median']:.4f}, p95 "
+                     f"{row['to_reference_p95']:.4f}; reference→ours median "
+                     f"{row['reference_to_ours_median']:.4f}, p95 "
+                     f"{row['reference_to_ours_p95']:.4f} (× diagonal)")
+        print(f"| {row['cloud']} | {row['points']} | {row['nodes']} | {row['cycle_rank']} | "
+              f"{row['leaves']} | {seconds:.1f} |{extra}", flush=True)
+        if args.previews:
+            g = jaxskel.load(path)
+            jaxskel.save_preview(Path(args.previews) / f"{path.stem}.png", g.vertices, g.faces,
+                                 skel.nodes, skel.edges, title=path.name)
+    return rows
+
+
+def messy_rows(args):
+    rows = []
+    for path in sorted((DATA / "meshes").rglob("*")):
+        if path.suffix.lower() not in MESH_SUFFIXES or "skel" in path.name:
+            continue
+        try:
+            graph = jaxskel.load(path)
+        except jaxskel.InputError as exc:
+            rows.append({"mesh": str(path.relative_to(DATA)), "error": str(exc)})
+            print(f"| {rows[-1]['mesh']} | error: {exc} |", flush=True)
+            continue
+        if not graph.report.get("cloud"):
+            continue  # closed manifolds take the mesh path (skeleton_quality.py)
+        row = {"mesh": str(path.relative_to(DATA)), "vertices": len(graph.input_vertices)}
+        try:
+            skel, seconds = timed(path)
+            row.update(points=graph.n, samples=graph.report.get("samples", 0),
+                       nodes=len(skel.nodes), cycle_rank=skel.cycle_rank,
+                       leaves=len(skel.leaves), components=graph.report["components"],
+                       seconds=seconds, finite=bool(np.isfinite(skel.nodes).all()),
+                       mapped=bool(skel.vertex_node.shape == (len(graph.input_vertices),)))
+            print(f"| {row['mesh']} | {row['vertices']} | {row['points']} | {row['nodes']} | "
+                  f"{row['cycle_rank']} | {row['leaves']} | {row['components']} | "
+                  f"{seconds:.1f} |", flush=True)
+            if args.previews:
+                jaxskel.save_preview(Path(args.previews) / f"{path.stem}.png", graph.vertices,
+                                     graph.faces, skel.nodes, skel.edges, title=path.name)
+        except Exception as exc:  # a benchmark reports failures instead of stopping
+            row["error"] = f"{type(exc).__name__}: {exc}"
+            print(f"| {row['mesh']} | error: {row['error']} |", flush=True)
+        rows.append(row)
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--points", type=int, default=5000)
+    ap.add_argument("--noise", type=float, default=0.01)
+    ap.add_argument("--only", default=None)
+    ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--no-real", action="store_true")
+    ap.add_argument("--no-messy", action="store_true")
+    ap.add_argument("--previews", default=None)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    if args.previews:
+        Path(args.previews).mkdir(parents=True, exist_ok=True)
+    out = {}
+    if not args.no_figures:
+        print("| figure | input | genus | cycle rank | limbs | leaves | inside | centredness | "
+              "s |\n|---|---|---|---|---|---|---|---|---|")
+        out["figures"] = rows = figure_rows(args)
+        for kind in sorted({r["input"] for r in rows}):
+            rs = [r for r in rows if r["input"] == kind]
+            topo = sum(r["cycle_rank"] == r["genus"] and r["leaves"] == r["limbs"] for r in rs)
+            inside = sum(r["inside"] >= 0.99 for r in rs)
+            print(f"- {kind}: cycle rank and leaves right on {topo}/{len(rs)}; inside ≥ 0.99 on "
+                  f"{inside}/{len(rs)}; median centredness "
+                  f"{np.median([r['median_centredness'] for r in rs]):.3f}; "
+                  f"{sum(r['seconds'] for r in rs):.0f} s")
+    if DATA.is_dir() and not args.no_real:
+        print("\n| cloud | points | nodes | cycle rank | leaves | s |\n|---|---|---|---|---|---|")
+        out["real"] = real_rows(args)
+    if DATA.is_dir() and not args.no_messy:
+        print("\n| mesh | vertices | points | nodes | cycle rank | leaves | components | s |\n"
+              "|---|---|---|---|---|---|---|---|")
+        out["messy"] = rows = messy_rows(args)
+        ok = sum("error" not in r and r.get("finite") and r.get("mapped") for r in rows)
+        print(f"- messy meshes: {ok}/{len(rows)} give a finite skeleton over every vertex")
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

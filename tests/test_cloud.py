@@ -1,0 +1,259 @@
+"""Point clouds: neighbourhoods, the point path of load/skeletonize, inputs and bad input."""
+
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+
+import jaxskel
+from jaxskel import InputError, shapes
+from jaxskel.cloud import cloud_graph, default_k, estimate_normals, local_rings, mesh_cloud
+
+
+def sample(figure, n=2500, noise=0.0, seed=0):
+    """n points on a figure's surface, with Gaussian noise of `noise` × its diagonal."""
+    mesh = trimesh.Trimesh(figure.vertices, figure.faces)
+    pts, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    rng = np.random.default_rng(seed)
+    return pts + rng.normal(scale=noise * np.linalg.norm(mesh.extents), size=pts.shape)
+
+
+@pytest.fixture(scope="module")
+def capsule_points():
+    return sample(shapes.cylinder(), 2000)
+
+
+def test_default_k_is_the_seeds():
+    assert default_k(100) == 8 and default_k(500) == 10 and default_k(10_000) == 12
+
+
+def test_local_ring_of_a_hexagon_is_closed():
+    angles = np.arange(6) * np.pi / 3 + 0.1
+    uv = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    # Two far points outside the hexagon's ring, shuffled order.
+    uv = np.concatenate([uv, [[3.0, 0.2], [-2.5, 2.9]]])[[4, 6, 0, 2, 7, 1, 5, 3]]
+    order, size, closed = local_rings(uv[None], np.ones((1, 8), bool))
+    assert size[0] == 6
+    ring = uv[order[0, :6]]
+    theta = np.unwrap(np.arctan2(ring[:, 1], ring[:, 0]))
+    assert np.all(np.diff(theta) > 0)  # counter-clockwise
+    assert closed[0, :6].all() and not closed[0, 6:].any()
+
+
+def test_local_ring_at_a_boundary_leaves_the_gap_open():
+    # Centre on the edge of a half-disc: the neighbours span less than π.
+    angles = np.linspace(0.2, np.pi - 0.2, 5)
+    uv = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    order, size, closed = local_rings(uv[None], np.ones((1, 5), bool))
+    assert size[0] == 5 and closed[0].sum() == 4
+
+
+def test_collinear_neighbourhood_has_no_ring():
+    uv = np.stack([np.linspace(-1, 1, 6), np.zeros(6)], axis=1)
+    order, size, closed = local_rings(uv[None], np.ones((1, 6), bool))
+    assert size[0] == 0 and not closed.any()
+
+
+def test_sphere_vertices_give_back_the_sphere():
+    sphere = trimesh.creation.icosphere(3)
+    g = cloud_graph(sphere.vertices)
+    assert g.report["cloud"] and not g.report["closed"]
+    assert len(g.faces) == len(sphere.faces)
+    assert {tuple(f) for f in np.sort(g.faces, axis=1)} == \
+        {tuple(f) for f in np.sort(sphere.faces, axis=1)}
+    # The operator is a mesh's: every slot is matched by its reverse.
+    pairs = {(i, int(j)) for i, row in enumerate(g.ring) for j, m in zip(row, g.ring_mask[i],
+                                                                     strict=True) if m}
+    assert all((j, i) in pairs for i, j in pairs)
+
+
+def test_normals_are_oriented_outwards_on_a_torus():
+    fig = shapes.torus()
+    pts = sample(fig, 3000)
+    n = estimate_normals(pts)
+    core = pts.copy()
+    core[:, 2] = 0.0
+    core[:, :2] *= (1.0 / np.linalg.norm(core[:, :2], axis=1))[:, None]
+    assert np.mean(np.einsum("nd,nd->n", n, pts - core) > 0) > 0.99
+
+
+def test_capsule_cloud_gives_its_axis(capsule_points):
+    skel = jaxskel.skeletonize(capsule_points)
+    assert skel.cycle_rank == 0 and len(skel.leaves) == 2
+    off_axis = np.linalg.norm(skel.nodes[:, 1:], axis=1)  # the axis is x, the radius 0.2
+    assert np.median(off_axis) < 0.02 and off_axis.max() < 0.1
+    assert skel.vertex_node.shape == (len(capsule_points),)
+    assert np.isfinite(skel.nodes).all()
+
+
+@pytest.mark.parametrize("figure", [shapes.torus, shapes.double_torus, shapes.star])
+def test_cloud_topology_on_figures(figure):
+    fig = figure()
+    skel = jaxskel.skeletonize(sample(fig, 5000))
+    assert skel.cycle_rank == fig.genus
+    assert len(skel.leaves) == fig.limbs
+
+
+def test_given_normals_are_used(capsule_points):
+    # Outward normals of the capsule (axis x, caps centred at ±0.8), scaled: lengths are ignored.
+    p = capsule_points
+    axis = np.zeros_like(p)
+    axis[:, 0] = np.clip(p[:, 0], -0.8, 0.8)
+    g = cloud_graph(p, 3.0 * (p - axis))
+    assert g.report["normals"] == "input"
+    assert np.allclose(np.linalg.norm(g.normals, axis=1), 1.0)
+    with pytest.raises(InputError, match="normals"):
+        cloud_graph(p, np.zeros((3, 3)))
+
+
+def test_point_files_and_objects_load_as_clouds(tmp_path, capsule_points):
+    pts = capsule_points
+    normals = estimate_normals(pts)
+    np.savetxt(tmp_path / "a.xyz", np.concatenate([pts, normals], axis=1))
+    np.savetxt(tmp_path / "b.csv", pts, delimiter=",", header="x,y,z", comments="")
+    np.save(tmp_path / "c.npy", pts)
+    trimesh.PointCloud(pts).export(tmp_path / "d.ply")
+    # Colour columns are not mistaken for normals.
+    np.savetxt(tmp_path / "e.txt", np.concatenate([pts, np.full((len(pts), 3), 200.0)], axis=1))
+    for name in ("a.xyz", "b.csv", "c.npy", "d.ply", "e.txt"):
+        g = jaxskel.load(tmp_path / name)
+        assert g.report["cloud"] and g.n == len(pts), name
+        assert g.report["normals"] == ("input" if name == "a.xyz" else "pca"), name
+    for obj in (pts, trimesh.PointCloud(pts)):
+        assert jaxskel.load(obj).report["cloud"]
+
+
+def test_bad_point_files(tmp_path):
+    (tmp_path / "words.xyz").write_text("1 2 3\nfour five six\n")
+    with pytest.raises(InputError, match="not numeric"):
+        jaxskel.load(tmp_path / "words.xyz")
+    (tmp_path / "two.xyz").write_text("1 2\n3 4\n")
+    with pytest.raises(InputError, match="3 columns"):
+        jaxskel.load(tmp_path / "two.xyz")
+    (tmp_path / "empty.xyz").write_text("")
+    with pytest.raises(InputError, match="empty"):
+        jaxskel.load(tmp_path / "empty.xyz")
+    (tmp_path / "nan.xyz").write_text("nan 0 0\n" + "1 2 3\n" * 20)
+    with pytest.raises(InputError, match="NaN or inf"):
+        jaxskel.load(tmp_path / "nan.xyz")
+
+
+def test_too_few_points():
+    rng = np.random.default_rng(1)
+    with pytest.raises(InputError, match="fewer than k"):
+        jaxskel.load(rng.normal(size=(8, 3)))
+    with pytest.raises(InputError, match="fewer than k"):
+        jaxskel.load(rng.normal(size=(20, 3)), k=20)
+    with pytest.raises(InputError, match="at least 4"):
+        jaxskel.load(rng.normal(size=(20, 3)), k=3)
+
+
+def test_duplicate_points_share_a_node(capsule_points):
+    pts = np.concatenate([capsule_points, capsule_points[:300]])
+    skel = jaxskel.skeletonize(pts)
+    assert skel.vertex_node.shape == (len(pts),)
+    assert np.array_equal(skel.vertex_node[-300:], skel.vertex_node[:300])
+    assert skel.cycle_rank == 0 and len(skel.leaves) == 2
+
+
+def test_collinear_cloud_is_refused():
+    pts = np.zeros((50, 3))
+    pts[:, 0] = np.linspace(0, 1, 50)
+    with pytest.raises(InputError, match="one line"):
+        jaxskel.load(pts)
+
+
+def test_planar_cloud_warns_and_stays_finite():
+    rng = np.random.default_rng(2)
+    pts = np.concatenate([rng.random((800, 2)), np.zeros((800, 1))], axis=1)
+    with pytest.warns(jaxskel.ContractionWarning):
+        skel = jaxskel.skeletonize(pts)
+    assert np.isfinite(skel.nodes).all() and skel.vertex_node.shape == (800,)
+
+
+def test_outliers_are_mapped_and_do_not_break_the_skeleton(capsule_points):
+    rng = np.random.default_rng(3)
+    far = rng.normal(size=(10, 3)) * 3.0 + np.array([0.0, 3.0, 0.0])
+    pts = np.concatenate([capsule_points, far])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        skel = jaxskel.skeletonize(pts)
+    assert np.isfinite(skel.nodes).all() and skel.vertex_node.shape == (len(pts),)
+    assert jaxskel.load(pts).report["outliers"] == 10
+    # The capsule keeps its axis, as without the outliers.
+    off_axis = np.linalg.norm(skel.nodes[:, 1:], axis=1)
+    assert np.median(off_axis) < 0.02 and off_axis.max() < 0.1
+    alone = jaxskel.skeletonize(capsule_points)
+    assert np.allclose(skel.nodes, alone.nodes)
+
+
+def test_noisy_cloud_is_finite_with_the_right_leaves():
+    fig = shapes.cylinder()
+    skel = jaxskel.skeletonize(sample(fig, 2500, noise=0.005))
+    assert np.isfinite(skel.nodes).all()
+    assert len(skel.leaves) == 2 and skel.cycle_rank == 0
+
+
+def test_varying_density():
+    fig = shapes.cylinder()
+    pts = sample(fig, 6000, seed=4)
+    keep = (pts[:, 0] < 0) | (np.random.default_rng(4).random(len(pts)) < 0.25)  # 4:1 density
+    skel = jaxskel.skeletonize(pts[keep])
+    assert skel.cycle_rank == 0 and len(skel.leaves) == 2
+
+
+def test_invariance_to_order_and_scale(capsule_points):
+    a = jaxskel.skeletonize(capsule_points)
+    perm = np.random.default_rng(5).permutation(len(capsule_points))
+    b = jaxskel.skeletonize(capsule_points[perm] * 1000.0)
+    assert b.cycle_rank == a.cycle_rank and len(b.leaves) == len(a.leaves)
+    # Each point's node sits at the same place, up to the scale.
+    da = a.nodes[a.vertex_node][perm]
+    db = b.nodes[b.vertex_node] / 1000.0
+    assert np.median(np.linalg.norm(da - db, axis=1)) < 0.02
+    c = jaxskel.skeletonize(capsule_points)
+    assert np.array_equal(a.nodes, c.nodes)  # the same input twice, the same output
+
+
+def test_open_mesh_takes_the_point_path():
+    tube = trimesh.creation.cylinder(radius=0.2, height=2.0, sections=32)
+    # Drop the caps (faces whose normal is along the axis): an open tube with long slivers.
+    side = np.abs(tube.face_normals[:, 2]) < 0.5
+    open_tube = trimesh.Trimesh(tube.vertices, tube.faces[side])
+    g = jaxskel.load(open_tube)
+    assert g.report["cloud"] and g.report["samples"] > 0
+    assert g.vertex_of_input.shape == (len(open_tube.vertices),)
+    skel = jaxskel.skeletonize(open_tube)
+    assert skel.vertex_node.shape == (len(open_tube.vertices),)
+    off_axis = np.linalg.norm(skel.nodes[:, :2], axis=1)  # axis z, radius 0.2
+    assert np.median(off_axis) < 0.03 and off_axis.max() < 0.15
+    # Its slivers are all spurious for the mesh path, which has nothing left to contract.
+    with pytest.raises(InputError, match="no usable triangle"):
+        jaxskel.load(open_tube, points=False)
+
+
+def test_points_flag():
+    fig = shapes.cylinder(resolution=24)
+    assert not jaxskel.load(fig).report.get("cloud")
+    g = jaxskel.load(fig, points=True)
+    assert g.report["cloud"] and g.vertex_of_input.shape == (len(fig.vertices),)
+    assert len(g.input_vertices) == len(fig.vertices)
+    with pytest.raises(InputError, match="point cloud"):
+        jaxskel.load(np.random.default_rng(0).normal(size=(50, 3)), points=False)
+    with pytest.raises(InputError, match="points="):
+        jaxskel.load(fig, points="yes")
+
+
+def test_mesh_cloud_samples_large_faces_only():
+    sphere = trimesh.creation.icosphere(4)  # 2562 vertices, faces no larger than the spacing
+    g = mesh_cloud(np.asarray(sphere.vertices), np.asarray(sphere.faces))
+    assert g.report["samples"] == 0 and g.n == len(sphere.vertices)
+    # One huge face on a fine sphere gets samples at the sphere's spacing; a bare box (8
+    # vertices) gets enough to be triangulated locally.
+    v = np.concatenate([sphere.vertices * 0.1, [[5.0, 0, 0], [0, 5.0, 0]]])
+    f = np.concatenate([sphere.faces, [[0, len(sphere.vertices), len(sphere.vertices) + 1]]])
+    assert mesh_cloud(v, f).report["samples"] > 1000
+    box = trimesh.creation.box()
+    g = mesh_cloud(np.asarray(box.vertices), np.asarray(box.faces))
+    assert g.report["samples"] >= 900 and g.vertex_of_input.shape == (8,)
