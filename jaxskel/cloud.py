@@ -33,7 +33,7 @@ from .errors import InputError
 from .io import check_finite
 
 __all__ = ["cloud_graph", "default_k", "estimate_normals", "local_rings", "mesh_cloud",
-           "subsample"]
+           "subsample", "surface_variation"]
 
 #: Points per block of the vectorised Delaunay test: 8192 points × 66 candidates × 12 points of
 #: float64 is about 50 MB per temporary.
@@ -43,6 +43,20 @@ BLOCK = 8192
 def default_k(n: int) -> int:
     """The seed's neighbourhood size: ``0.02·n`` clamped to [8, 12]."""
     return int(np.clip(round(0.02 * n), C.CLOUD_K_MIN, C.CLOUD_K_MAX))
+
+
+def surface_variation(points: np.ndarray, k: int) -> float:
+    """Median surface variation ``λ₀/(λ₀+λ₁+λ₂)`` of the k-neighbourhoods (Pauly et al. 2002).
+
+    0 on a plane, 1/3 for an isotropic blob. Clean samples of smooth figures measure below
+    0.007 with k = 12; noise of 0.5% of the diagonal, 0.06-0.10; of 1%, 0.12-0.15.
+    """
+    x = np.asarray(points, dtype=np.float64)
+    _, idx = cKDTree(x).query(x, k=k + 1)
+    nbr = x[idx]
+    d = nbr - nbr.mean(axis=1, keepdims=True)
+    ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", d, d))
+    return float(np.median(ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-300)))
 
 
 def _pca_normals(x: np.ndarray, idx: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
@@ -265,7 +279,11 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
     normals : (n, 3) float, optional
         Oriented normals (any length); estimated by PCA when absent.
     k : int, optional
-        Neighbours per point, at least 4 (default: ``0.02·n`` clamped to [8, 12]).
+        Neighbours per point, at least 4. By default the seed's ``0.02·n`` clamped to [8, 12],
+        and ``CLOUD_K_NOISY`` (16) on noisy clouds, whose :func:`surface_variation` exceeds
+        ``CLOUD_NOISY_VARIATION``. (Departs from the seed: on the generated figures with noise
+        of 1% of the diagonal, 16 neighbours get cycle rank and leaves right on 12 of 13
+        clouds, 12 on 9; on clean clouds 12 stay better for the inside fraction.)
     max_points : int, optional
         Contract an even subsample (:func:`subsample`) of larger clouds; every point still maps
         to a node, through its nearest kept point.
@@ -317,7 +335,14 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
     if max_points is not None and n > max_points:
         sel, near = subsample(x, int(max_points))
         of_point, keep, x, subsampled, n = near[of_point], keep[sel], x[sel], n, len(sel)
-    k = default_k(n) if k is None else int(k)
+    variation = None
+    if k is None:
+        k = default_k(n)
+        if n >= C.CLOUD_K_NOISY + 1:
+            variation = surface_variation(x, k)
+            if variation > C.CLOUD_NOISY_VARIATION:
+                k = C.CLOUD_K_NOISY
+    k = int(k)
     if k < 4:
         raise InputError(f"jaxskel.load: k must be at least 4 neighbours, got {k}.")
     if n < k + 1:
@@ -414,6 +439,7 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
         "input_vertices": len(x_in) if input_points is None else len(input_points), "points": n,
         "welded": int(len(x_in) - len(np.unique(rep))), "outliers": int(outlier.sum()),
         "k": k, "normals": report_normals,
+        "surface_variation": None if variation is None else float(variation),
         "degenerate_neighbourhoods": int(lonely.sum()), "triangles": int(len(faces)),
         "components": int(connected_components(
             sp.coo_matrix((np.ones(ring_mask.sum()), (np.nonzero(ring_mask)[0],

@@ -23,6 +23,11 @@ SPURIOUS_EDGE_RELATIVE = 12.0
 #: Point clouds (cloud.py): the seed's neighbourhood size k = 0.02·n, clamped to this range.
 CLOUD_K_MIN = 8
 CLOUD_K_MAX = 12
+#: Noisy clouds (median surface variation of the k-neighbourhoods above CLOUD_NOISY_VARIATION)
+#: use CLOUD_K_NOISY neighbours instead: clean samples of the figures measure below 0.007,
+#: noise of 0.5% of the diagonal 0.06-0.10 (cloud.surface_variation).
+CLOUD_NOISY_VARIATION = 0.03
+CLOUD_K_NOISY = 16
 #: A point whose mean distance to its k neighbours exceeds this multiple of the median of its
 #: neighbours' own is an outlier (a local outlier factor): kept out of the neighbourhoods and
 #: mapped to its nearest inlier. Density changes of 4:1 in area change the factor by about 2.

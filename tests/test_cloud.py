@@ -257,3 +257,14 @@ def test_mesh_cloud_samples_large_faces_only():
     box = trimesh.creation.box()
     g = mesh_cloud(np.asarray(box.vertices), np.asarray(box.faces))
     assert g.report["samples"] >= 900 and g.vertex_of_input.shape == (8,)
+
+
+def test_noisy_clouds_take_more_neighbours(capsule_points):
+    from jaxskel import constants as C
+
+    noisy = sample(shapes.cylinder(), 2000, noise=0.01)
+    clean, rough = jaxskel.load(capsule_points), jaxskel.load(noisy)
+    assert clean.report["surface_variation"] < C.CLOUD_NOISY_VARIATION < \
+        rough.report["surface_variation"]
+    assert clean.report["k"] == 12 and rough.report["k"] == C.CLOUD_K_NOISY
+    assert jaxskel.load(noisy, k=10).report["k"] == 10  # an explicit k is kept
