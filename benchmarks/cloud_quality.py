@@ -9,14 +9,16 @@ One run prints, as markdown tables:
 2. the real point clouds of ``../shared/data/pointclouds``; for the WoodSKE tree branch, the
    distance to its reference skeleton (two-sided, median and 95th percentile, as fractions of
    the bounding-box diagonal);
-3. every mesh of ``../shared/data`` that is not a closed manifold (open, non-manifold,
+3. speed: warm and cold ``skeletonize`` of the quadruped sampled as clouds of 10k, 100k and
+   1M points, against the mesh path on the same figure;
+4. every mesh of ``../shared/data`` that is not a closed manifold (open, non-manifold,
    multi-component, soups), which ``jaxskel.skeletonize`` sends down the point path: whether it
    gives a skeleton, its size, and the time; ``--previews DIR`` writes a PNG of each.
 
 Usage::
 
     python benchmarks/cloud_quality.py [--points 5000] [--noise 0.01] [--only NAME]
-        [--no-figures] [--no-real] [--no-messy] [--previews DIR] [--json out.json]
+        [--no-figures] [--no-real] [--no-speed] [--no-messy] [--previews DIR] [--json out.json]
 """
 
 from __future__ import annotations
@@ -122,6 +124,22 @@ def real_rows(args):
     return rows
 
 
+def speed_rows(args):
+    fig = jaxskel.shapes.quadruped()
+    cases = [("mesh", (fig.vertices, fig.faces))]
+    cases += [(f"cloud {n}", sample(fig.vertices, fig.faces, n, 0.0)) for n in args.sizes]
+    rows = []
+    for name, source in cases:
+        skel, cold = timed(source)
+        skel, warm = timed(source)
+        rows.append({"input": name, "cold": cold, "warm": warm, "nodes": len(skel.nodes),
+                     "leaves": len(skel.leaves), "cycle_rank": skel.cycle_rank,
+                     "contract": skel.timings["contract"]})
+        print(f"| quadruped {name} | {cold:.1f} | {warm:.1f} | {skel.timings['contract']:.1f} | "
+              f"{len(skel.leaves)} | {skel.cycle_rank} |", flush=True)
+    return rows
+
+
 def messy_rows(args):
     rows = []
     for path in sorted((DATA / "meshes").rglob("*")):
@@ -163,6 +181,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default=None)
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--no-real", action="store_true")
+    ap.add_argument("--no-speed", action="store_true")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
     ap.add_argument("--no-messy", action="store_true")
     ap.add_argument("--previews", default=None)
     ap.add_argument("--json", default=None)
@@ -185,6 +205,10 @@ def main(argv=None) -> int:
     if DATA.is_dir() and not args.no_real:
         print("\n| cloud | points | nodes | cycle rank | leaves | s |\n|---|---|---|---|---|---|")
         out["real"] = real_rows(args)
+    if not args.no_speed:
+        print("\n| input | cold s | warm s | contraction s | leaves | cycle rank |\n"
+              "|---|---|---|---|---|---|")
+        out["speed"] = speed_rows(args)
     if DATA.is_dir() and not args.no_messy:
         print("\n| mesh | vertices | points | nodes | cycle rank | leaves | components | s |\n"
               "|---|---|---|---|---|---|---|---|")

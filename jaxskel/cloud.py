@@ -174,7 +174,9 @@ def subsample(points: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarr
 
     def voxels(size):
         cell = np.floor((x - lo) / size).astype(np.int64)
-        return np.unique(cell, axis=0, return_inverse=True)[1].ravel()
+        dims = cell.max(axis=0) + 1  # at most 4·n^(1/3) per axis: the key fits in int64
+        key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+        return np.unique(key, return_inverse=True)[1].ravel()
 
     small, large = extent / len(x) ** (1 / 3) / 4.0, extent  # too many cells / one cell
     label = voxels(large)
