@@ -50,3 +50,30 @@ def test_skeletonize_caps_the_resolution(tmp_path, capsys):
     assert len(d["vertex_node"]) == len(t.vertices)
     assert d["diagnostics"]["graph"]["decimated_from"] == len(t.vertices)
     assert "decimated from" in capsys.readouterr().err
+
+
+def test_skeletonize_point_cloud_file(tmp_path, capsys):
+    f = figure("cylinder", 30)
+    pts, _ = trimesh.sample.sample_surface(trimesh.Trimesh(f.vertices, f.faces), 1500, seed=0)
+    src = tmp_path / "cyl.xyz"
+    np.savetxt(src, pts)
+    out = tmp_path / "c.json"
+    code = main(["skeletonize", str(src), "-o", str(out), "--preview", str(tmp_path / "c.png"),
+                 "-k", "10"])
+    assert code == 0 and (tmp_path / "c.png").stat().st_size > 0
+    d = json.loads(out.read_text())
+    assert len(d["vertex_node"]) == len(pts)
+    assert d["diagnostics"]["graph"]["cloud"] and d["diagnostics"]["graph"]["k"] == 10
+    assert "cloud: 1500 points" in capsys.readouterr().err
+
+
+def test_points_and_mesh_flags(tmp_path):
+    f = figure("cylinder", 30)
+    src = tmp_path / "cyl.off"
+    trimesh.Trimesh(f.vertices, f.faces, process=False).export(src)
+    for flag, cloud in (("--points", True), ("--mesh", False)):
+        out = tmp_path / f"{flag[2:]}.json"
+        assert main(["skeletonize", str(src), "-o", str(out), flag, "-q"]) == 0
+        d = json.loads(out.read_text())
+        assert bool(d["diagnostics"]["graph"].get("cloud")) == cloud
+        assert len(d["vertex_node"]) == len(f.vertices)
