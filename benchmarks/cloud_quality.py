@@ -35,6 +35,7 @@ from scipy.spatial import cKDTree
 
 import jaxskel
 from jaxskel import quality
+from jaxskel.constants import SKELETON_MAX_VERTICES
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".mesh")
@@ -53,6 +54,14 @@ def timed(source, **kw):
         warnings.simplefilter("ignore")
         skel = jaxskel.skeletonize(source, **kw)
     return skel, time.perf_counter() - t
+
+
+def load_and_skeletonize(path):
+    """(graph, skeleton, seconds): one load at the default resolution cap, then skeletonize."""
+    t = time.perf_counter()
+    graph = jaxskel.load(path, max_vertices=SKELETON_MAX_VERTICES)
+    skel, _ = timed(graph)
+    return graph, skel, time.perf_counter() - t
 
 
 def figure_rows(args):
@@ -92,8 +101,8 @@ def real_rows(args):
         if path.suffix.lower() not in (".xyz", ".csv", ".txt", ".ply") or path == reference \
                 or "LICENSE" in path.name:
             continue
-        skel, seconds = timed(path)
-        pts = jaxskel.load(path, max_vertices=None).input_vertices
+        graph, skel, seconds = load_and_skeletonize(path)
+        pts = graph.input_vertices
         diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
         row = {"cloud": str(path.relative_to(DATA)), "points": len(pts),
                "nodes": len(skel.nodes), "cycle_rank": skel.cycle_rank,
@@ -118,9 +127,8 @@ def real_rows(args):
         print(f"| {row['cloud']} | {row['points']} | {row['nodes']} | {row['cycle_rank']} | "
               f"{row['leaves']} | {seconds:.1f} |{extra}", flush=True)
         if args.previews:
-            g = jaxskel.load(path)
-            jaxskel.save_preview(Path(args.previews) / f"{path.stem}.png", g.vertices, g.faces,
-                                 skel.nodes, skel.edges, title=path.name)
+            jaxskel.save_preview(Path(args.previews) / f"{path.stem}.png", graph.vertices,
+                                 graph.faces, skel.nodes, skel.edges, title=path.name)
     return rows
 
 
@@ -146,7 +154,9 @@ def messy_rows(args):
         if path.suffix.lower() not in MESH_SUFFIXES or "skel" in path.name:
             continue
         try:
-            graph = jaxskel.load(path)
+            t = time.perf_counter()
+            graph = jaxskel.load(path, max_vertices=SKELETON_MAX_VERTICES)
+            loading = time.perf_counter() - t
         except jaxskel.InputError as exc:
             rows.append({"mesh": str(path.relative_to(DATA)), "error": str(exc)})
             print(f"| {rows[-1]['mesh']} | error: {exc} |", flush=True)
@@ -155,7 +165,8 @@ def messy_rows(args):
             continue  # closed manifolds take the mesh path (skeleton_quality.py)
         row = {"mesh": str(path.relative_to(DATA)), "vertices": len(graph.input_vertices)}
         try:
-            skel, seconds = timed(path)
+            skel, seconds = timed(graph)
+            seconds += loading
             row.update(points=graph.n, samples=graph.report.get("samples", 0),
                        nodes=len(skel.nodes), cycle_rank=skel.cycle_rank,
                        leaves=len(skel.leaves), components=graph.report["components"],

@@ -52,23 +52,28 @@ def surface_variation(points: np.ndarray, k: int) -> float:
     0.007 with k = 12; noise of 0.5% of the diagonal, 0.06-0.10; of 1%, 0.12-0.15.
     """
     x = np.asarray(points, dtype=np.float64)
-    _, idx = cKDTree(x).query(x, k=k + 1)
+    return _variation(x, cKDTree(x).query(x, k=k + 1)[1])
+
+
+def _variation(x: np.ndarray, idx: np.ndarray) -> float:
+    """:func:`surface_variation` over given neighbourhoods ``idx`` (n, k+1), centre included."""
     nbr = x[idx]
     d = nbr - nbr.mean(axis=1, keepdims=True)
     ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", d, d))
     return float(np.median(ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-300)))
 
 
-def _pca_normals(x: np.ndarray, idx: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-    """(n, 3) unit normals: smallest-eigenvalue axis of each masked neighbourhood (with centre)."""
-    nbr = x[idx]  # (n, k, 3)
-    w = np.ones(idx.shape) if mask is None else mask.astype(np.float64)
-    w = np.concatenate([np.ones((len(x), 1)), w], axis=1)
-    pts = np.concatenate([x[:, None, :], nbr], axis=1)
+def _pca_normals(centres: np.ndarray, nbr: np.ndarray, mask: np.ndarray | None = None):
+    """(m, 3) unit normals: smallest-eigenvalue axis of each neighbourhood (centre included).
+
+    ``centres`` (m, 3), ``nbr`` (m, k, 3) their neighbours, ``mask`` (m, k) which count.
+    """
+    w = np.ones(nbr.shape[:2]) if mask is None else mask.astype(np.float64)
+    w = np.concatenate([np.ones((len(centres), 1)), w], axis=1)
+    pts = np.concatenate([centres[:, None, :], nbr], axis=1)
     mean = np.einsum("nk,nkd->nd", w, pts) / w.sum(axis=1, keepdims=True)
     d = (pts - mean[:, None, :]) * np.sqrt(w)[:, :, None]
-    cov = np.einsum("nki,nkj->nij", d, d)
-    _, vec = np.linalg.eigh(cov)
+    _, vec = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
     return vec[:, :, 0]
 
 
@@ -90,26 +95,28 @@ def _orient(x: np.ndarray, normals: np.ndarray, idx: np.ndarray) -> np.ndarray:
     tree = minimum_spanning_tree(graph)
     tree = tree.maximum(tree.T)
     ncomp, label = connected_components(tree, directed=False)
-    parent = np.arange(n)
-    roots = np.zeros(ncomp, dtype=np.int64)
     order = np.lexsort((np.arange(n), -x[:, 0], label))  # per component, largest x first
     first = np.concatenate([[True], label[order][1:] != label[order][:-1]])
-    roots[label[order][first]] = order[first]
-    for r in roots:
-        visited, pred = breadth_first_order(tree, int(r), directed=False,
-                                            return_predecessors=True)
-        parent[visited[1:]] = pred[visited[1:]]
-    # Relative flip of each point against its tree parent; roots against +x.
+    roots = order[first]
+    # One breadth-first search from an extra vertex n joined to every component's root.
+    hub = sp.coo_matrix((np.ones(ncomp), (np.full(ncomp, n), roots)), shape=(n + 1, n + 1))
+    tree = sp.bmat([[tree, None], [None, sp.csr_matrix((1, 1))]]) + hub
+    _, pred = breadth_first_order(tree, n, directed=False, return_predecessors=True)
+    parent = pred[:n].copy()
+    parent[roots] = roots
+    # Sign of each point relative to its parent; roots absolute, against +x.
     sign = np.sign(np.einsum("nd,nd->n", normals, normals[parent]))
     sign[sign == 0] = 1.0
     sign[roots] = np.where(normals[roots, 0] < 0, -1.0, 1.0)
-    anc = parent.copy()
-    while True:
-        sign = sign * np.where(anc == np.arange(n), 1.0, sign[anc])
-        nxt = anc[anc]
-        if np.array_equal(nxt, anc):
-            break
-        anc = nxt
+    # Pointer jumping: while a point's ancestor is not final, take over its sign (relative
+    # to the ancestor's own ancestor) and jump; once the ancestor is final, so is the point.
+    final = parent == np.arange(n)
+    anc = parent
+    while not final.all():
+        sign = np.where(final, sign, sign * sign[anc])
+        now = final | final[anc]
+        anc = np.where(now, np.arange(n), anc[anc])
+        final = now
     return normals * sign[:, None]
 
 
@@ -138,7 +145,7 @@ def estimate_normals(points: np.ndarray, k: int | None = None) -> np.ndarray:
     k = default_k(len(x)) if k is None else int(k)
     _, idx = cKDTree(x).query(x, k=k + 1)
     idx = idx[:, 1:]
-    return _orient(x, _pca_normals(x, idx), idx)
+    return _orient(x, _pca_normals(x, x[idx]), idx)
 
 
 def subsample(points: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarray]:
@@ -337,13 +344,16 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
     if max_points is not None and n > max_points:
         sel, near = subsample(x, int(max_points))
         of_point, keep, x, subsampled, n = near[of_point], keep[sel], x[sel], n, len(sel)
-    variation = None
+    variation, dist = None, None
     if k is None:
         k = default_k(n)
-        if n >= C.CLOUD_K_NOISY + 1:
-            variation = surface_variation(x, k)
+        if n > C.CLOUD_K_NOISY:
+            # One query serves both the noise test and the neighbourhoods.
+            dist, idx = cKDTree(x).query(x, k=C.CLOUD_K_NOISY + 1)
+            variation = _variation(x, idx[:, : k + 1])
             if variation > C.CLOUD_NOISY_VARIATION:
                 k = C.CLOUD_K_NOISY
+            dist, idx = dist[:, : k + 1], idx[:, : k + 1]
     k = int(k)
     if k < 4:
         raise InputError(f"jaxskel.load: k must be at least 4 neighbours, got {k}.")
@@ -352,10 +362,11 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
             f"jaxskel.load: the cloud has {n} distinct points, fewer than k + 1 = {k + 1}; a "
             "local triangulation needs more. Pass more points or a smaller k."
         )
+    if dist is None:
+        dist, idx = cKDTree(x).query(x, k=k + 1)
     # Outliers: points much further from their neighbours than their neighbours are from
     # theirs (a local outlier factor). They take no part in the neighbourhoods and follow the
     # node of their nearest inlier.
-    dist, idx = cKDTree(x).query(x, k=k + 1)
     spread = dist[:, 1:].mean(axis=1)
     outlier = spread > C.CLOUD_OUTLIER_FACTOR * np.median(spread[idx[:, 1:]], axis=1)
     if (~outlier).sum() < k + 1:
@@ -369,19 +380,21 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
         index[inlier] = np.arange(len(inlier))
         of_point = index[remap][of_point]
         keep, x, n = keep[inlier], x[inlier], len(inlier)
+        idx = cKDTree(x).query(x, k=k + 1)[1]
+    idx = idx[:, 1:]
     center = x.mean(axis=0)
     scale = float(np.sqrt(np.mean(np.sum((x - center) ** 2, axis=1))))
-    pos = (x - center) / scale
+    pos = (x - center) / scale  # the neighbours do not depend on the frame
     sv = np.linalg.svd(pos - pos.mean(axis=0), compute_uv=False)
     if sv[1] <= 1e-9 * sv[0]:
         raise InputError(
             "jaxskel.load: all points lie on one line; a curve skeleton of a line is the line "
             "itself, and there is no surface to triangulate."
         )
-    dist, idx = cKDTree(pos).query(pos, k=k + 1)
-    idx = idx[:, 1:]
+    pca = None
     if normals is None:
-        nrm = _orient(pos, _pca_normals(pos, idx), idx)
+        pca = _pca_normals(pos, pos[idx])
+        nrm = _orient(pos, pca, idx)
         report_normals = "pca"
     else:
         nrm = np.asarray(normals, dtype=np.float64)
@@ -400,8 +413,14 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
     mean = nrm + nrm[idx].sum(axis=1)
     mean /= np.maximum(np.linalg.norm(mean, axis=1), 1e-300)[:, None]
     mask = np.einsum("nkd,nd->nk", nrm[idx], mean) > 0.0
-    # Tangent plane: PCA of the kept neighbourhood, turned to agree with the oriented normal.
-    plane = _pca_normals(pos, idx, mask)
+    # Tangent plane: PCA of the kept neighbourhood (recomputed only where the filter dropped
+    # a neighbour), turned to agree with the oriented normal.
+    if pca is None:
+        plane = _pca_normals(pos, pos[idx], mask)
+    else:
+        plane = pca.copy()
+        cut = ~mask.all(axis=1)
+        plane[cut] = _pca_normals(pos[cut], pos[idx[cut]], mask[cut])
     plane *= np.where(np.einsum("nd,nd->n", plane, nrm) < 0, -1.0, 1.0)[:, None]
     u, w = perpendicular_basis(plane)
     rel = pos[idx] - pos[:, None, :]

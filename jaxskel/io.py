@@ -79,24 +79,26 @@ def _read_table(path: Path, where: str) -> np.ndarray:
             return np.load(path, allow_pickle=False)
         except Exception as exc:
             raise InputError(f"{where}: not a readable .npy array ({exc}).") from exc
-    rows = []
-    with open(path, encoding="utf-8", errors="replace") as fh:
-        for line in fh:
-            fields = line.replace(",", " ").replace(";", " ").split()
-            if not fields or fields[0].startswith(("#", "//")):
-                continue
-            try:
-                rows.append([float(v) for v in fields])
-            except ValueError:
-                if rows:  # a header is allowed before the numbers, nothing after them
-                    raise InputError(
-                        f"{where}: line {line.strip()[:40]!r} is not numeric; a point cloud "
-                        "file holds one point per line, x y z first."
-                    ) from None
-    if not rows:
+    lines = path.read_text(encoding="utf-8", errors="replace").replace(",", " ") \
+        .replace(";", " ").splitlines()
+
+    def numeric(line: str) -> bool:
+        try:
+            return len([float(v) for v in line.split()]) > 0
+        except ValueError:
+            return False
+
+    # A header is allowed before the numbers (only those lines are looked at one by one).
+    start = next((i for i, line in enumerate(lines) if numeric(line)), None)
+    if start is None:
         raise InputError(f"{where}: the file holds no points.")
-    width = min(len(r) for r in rows)
-    return np.array([r[:width] for r in rows], dtype=np.float64)
+    try:
+        return np.loadtxt(lines[start:], comments=("#", "//"), ndmin=2)
+    except ValueError as exc:
+        raise InputError(
+            f"{where}: after line {start + 1}, a line is not numeric or has another number of "
+            f"columns ({exc}); a point cloud file holds one point per line, x y z first."
+        ) from None
 
 
 def is_point_source(source) -> bool:
@@ -134,28 +136,22 @@ def read_points(source, name: str = "jaxskel.load"):
     InputError
         Unreadable, empty or non-numeric file, fewer than 3 columns, NaN or inf coordinates.
     """
-    where = name
+    where, table = name, None
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         where = f"{name}({str(path)!r})"
-        if not path.is_file():
-            raise InputError(f"{where}: no such file. Check the path.")
-        if path.stat().st_size == 0:
-            raise InputError(f"{where}: the file is empty.")
         if path.suffix.lower() in POINT_SUFFIXES:
-            points, normals = _split_columns(_read_table(path, where), where)
+            _check_file(path, where)
+            table = _read_table(path, where)
         else:
-            try:
-                obj = trimesh.load(str(path), process=False, maintain_order=True)
-            except Exception as exc:
-                raise InputError(f"{where}: the file could not be read ({exc}).") from exc
-            if not isinstance(obj, trimesh.PointCloud):
-                raise InputError(f"{where}: the file holds a mesh, not a point cloud.")
-            points, normals = np.asarray(obj.vertices, dtype=np.float64), None
-    elif isinstance(source, trimesh.PointCloud):
-        points, normals = np.asarray(source.vertices, dtype=np.float64), None
-    else:
-        points, normals = _split_columns(np.asarray(source, dtype=np.float64), where)
+            source = _load_file(path, where)
+    if isinstance(source, trimesh.PointCloud):
+        table = np.asarray(source.vertices, dtype=np.float64)
+    elif isinstance(source, (trimesh.Trimesh, trimesh.Scene)):
+        raise InputError(f"{where}: the file holds a mesh, not a point cloud.")
+    elif table is None:
+        table = np.asarray(source, dtype=np.float64)
+    points, normals = _split_columns(table, where)
     if len(points) == 0:
         raise InputError(f"{where}: the point cloud is empty.")
     check_finite(points, "point", where)
@@ -223,11 +219,15 @@ def _read_medit(path: Path, where: str) -> trimesh.Trimesh:
     return trimesh.Trimesh(vertices, faces, process=False)
 
 
-def _load_file(path: Path, where: str):
+def _check_file(path: Path, where: str) -> None:
     if not path.is_file():
         raise InputError(f"{where}: no such file. Check the path.")
     if path.stat().st_size == 0:
         raise InputError(f"{where}: the file is empty.")
+
+
+def _load_file(path: Path, where: str):
+    _check_file(path, where)
     if path.suffix.lower() == ".mesh":
         return _read_medit(path, where)
     try:

@@ -78,6 +78,23 @@ def test_normals_are_oriented_outwards_on_a_torus():
     assert np.mean(np.einsum("nd,nd->n", n, pts - core) > 0) > 0.99
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_orientation_undoes_random_flips(seed):
+    # Two spheres (two components of the kNN graph), normals flipped at random: every normal
+    # comes back outwards, whichever sign the roots start with.
+    from scipy.spatial import cKDTree
+
+    from jaxskel.cloud import _orient
+
+    sphere = np.asarray(trimesh.creation.icosphere(3).vertices)
+    pts = np.concatenate([sphere, sphere + [5.0, 0.0, 0.0]])
+    outward = np.concatenate([sphere, sphere])
+    flips = np.random.default_rng(seed).choice([-1.0, 1.0], len(pts))
+    idx = cKDTree(pts).query(pts, k=13)[1][:, 1:]
+    n = _orient(pts, outward * flips[:, None], idx)
+    assert np.all(np.einsum("nd,nd->n", n, outward) > 0)
+
+
 def test_capsule_cloud_gives_its_axis(capsule_points):
     skel = jaxskel.skeletonize(capsule_points)
     assert skel.cycle_rank == 0 and len(skel.leaves) == 2
