@@ -36,6 +36,16 @@ def _parser() -> argparse.ArgumentParser:
                       help="take the mesh path even on open or non-manifold meshes")
     sk.add_argument("-k", type=int, default=None,
                     help="neighbours per point on the point path (default 0.02·n in [8, 12])")
+    sdf = sk.add_argument_group("shape diameter function (seed §3.3)")
+    sdf.add_argument("--sdf", action="store_true",
+                     help="all three SDF extensions: centring term, SDF weights, SDF grouping")
+    sdf.add_argument("--sdf-centre", action="store_true",
+                     help="centring term towards the SDF/2 offset surface; walls of non-convex "
+                          "cross-section become skeleton sheets (triangles)")
+    sdf.add_argument("--sdf-weights", action="store_true",
+                     help="SDF-modulated attraction weights, so thin parts survive thick ones")
+    sdf.add_argument("--sdf-grouping", action="store_true",
+                     help="local grouping distance from the SDF in simplification")
     sk.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
 
     demo = sub.add_parser("demo", help="skeletonize the bundled example figure")
@@ -55,6 +65,7 @@ def _write(skel, vertices, faces, json_path, obj_path, png_path) -> None:
         written.append(str(obj_path))
     if png_path:
         save_preview(png_path, vertices, faces, skel.nodes, skel.edges,
+                     faces_skeleton=skel.faces if len(skel.faces) else None,
                      title=f"{len(skel.nodes)} nodes, {len(skel.leaves)} leaves, "
                            f"cycle rank {skel.cycle_rank}")
         written.append(str(png_path))
@@ -83,7 +94,12 @@ def main(argv: list[str] | None = None) -> int:
         points = True if args.points else False if args.mesh else "auto"
         graph = jaxskel.load(args.input, bridge=not args.no_bridge, max_vertices=cap or None,
                              points=points, k=args.k)
-        skel = jaxskel.skeletonize(graph, segments=args.segments, quiet=args.quiet)
+        params = None
+        if args.sdf or args.sdf_centre or args.sdf_weights or args.sdf_grouping:
+            params = jaxskel.ContractionParams.with_sdf(
+                centring=args.sdf or args.sdf_centre, weights=args.sdf or args.sdf_weights,
+                grouping=args.sdf or args.sdf_grouping)
+        skel = jaxskel.skeletonize(graph, params, segments=args.segments, quiet=args.quiet)
         _write(skel, graph.vertices, graph.faces, args.output, args.obj, args.preview)
         return 0
     except InputError as exc:

@@ -82,3 +82,23 @@ SDF_OPENING_DEGREES = 120.0
 #: of 5-6 rays at 12°, 24°, ... 60°. Measured: cylinder of radius r → 0.993·2r, sphere of radius R
 #: → 0.964·2R (4 rings: 0.998, 0.943; 7 rings: 1.002, 0.954).
 SDF_RINGS = 5
+#: Centring weight W_C (in units of W_H⁰) that ``ContractionParams.with_sdf`` and the CLI's
+#: ``--sdf`` use. The seed gives no value; measured on the C- and S-shaped extrusions and the
+#: figures (benchmarks/sdf_quality.py).
+SDF_WC = 4.0
+
+# --- skeleton sheets (sheet.py) ------------------------------------------------------------------
+#: Contracted neighbours whose original normals decide whether a vertex lies on a two-sided sheet.
+SHEET_NEIGHBOURS = 16
+#: Their normals form two antipodal bundles when the largest eigenvalue of their second moment is
+#: at least this fraction of its trace (a circle of normals around a tube gives 1/2) ...
+SHEET_ALIGNMENT = 0.85
+#: ... and their mean is at most this long (one side alone gives about 1).
+SHEET_BALANCE = 0.5
+#: Connected pieces of sheet vertices smaller than this are left to the curve skeleton.
+SHEET_MIN_VERTICES = 50
+#: Spacing of sheet nodes, in the graph's normalised frame (RMS radius 1).
+SHEET_CELL = 0.2
+#: SDF grouping (seed eq. 8) merges only nodes whose vertices, in contracted space, still spread
+#: over more than this fraction of SDF/2 (RMS): the parts that did not contract.
+GROUP_SPREAD = 0.25

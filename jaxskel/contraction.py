@@ -76,6 +76,21 @@ class ContractionParams:
         vertex is also pulled towards ``c_i = v_i − SDF_i/2 · n_i``, the point halfway through
         the model behind it, fixed before the first iteration. 0 (the default) turns it off and
         skips the SDF.
+    sdf_weights : bool
+        SDF-modulated attraction (seed eq. 9–10): after each update from the areas, ``W_H,i`` is
+        divided by ``SDFnorm_i (1 − sdf_bias) + sdf_bias``, so thin parts (low SDF), contracted
+        early, are held in place while thick parts go on contracting. Static.
+    sdf_bias : float
+        The bias of eq. 10 (seed: 0.01): thin parts get up to ``1/sdf_bias`` times the
+        attraction.
+    sdf_grouping : bool
+        Local grouping distance in simplification (seed eq. 8): after the surgery, adjacent
+        skeleton nodes closer than ``ggt · diag + gmt · SDF/2`` are merged, so parts that did
+        not finish contracting (high SDF) collapse while thin details stay. Used by
+        :func:`jaxskel.skeletonize`, not by the contraction itself. Static.
+    ggt, gmt : float
+        Global grouping tolerance (relative to the bounding-box diagonal) and SDF multiplier of
+        eq. 8 (seed: 0.05 and 1.25). Static.
     cg_tol, cg_max_iterations : float, int
         Relative residual and iteration cap of each CG solve.
     preconditioner : str
@@ -96,6 +111,11 @@ class ContractionParams:
     sl: float = 2.0
     wh_exponent: float = 1.0
     wc: float = 0.0
+    sdf_bias: float = 0.01
+    sdf_weights: bool = _static(False)
+    sdf_grouping: bool = _static(False)
+    ggt: float = _static(0.05)
+    gmt: float = _static(1.25)
     max_iterations: int = _static(8)
     volume_ratio: float = _static(1e-5)
     area_ratio: float = _static(2e-3)
@@ -117,6 +137,12 @@ class ContractionParams:
                 raise ValueError(f"ContractionParams.{name} must be > 0, got {v}.")
         if isinstance(self.wc, (int, float)) and not self.wc >= 0:
             raise ValueError(f"ContractionParams.wc must be >= 0, got {self.wc}.")
+        if isinstance(self.sdf_bias, (int, float)) and not 0 < self.sdf_bias <= 1:
+            raise ValueError(f"ContractionParams.sdf_bias must lie in (0, 1], got "
+                             f"{self.sdf_bias}.")
+        if not (self.ggt >= 0 and self.gmt >= 0):
+            raise ValueError(f"ContractionParams.ggt and gmt must be >= 0, got {self.ggt} and "
+                             f"{self.gmt}.")
         if self.preconditioner not in PRECONDITIONERS:
             raise ValueError(f"ContractionParams.preconditioner must be one of {PRECONDITIONERS}, "
                              f"got {self.preconditioner!r}.")
@@ -125,6 +151,24 @@ class ContractionParams:
 
     def replace(self, **kw) -> ContractionParams:
         return dataclasses.replace(self, **kw)
+
+    @property
+    def centring(self) -> bool:
+        """Whether the SDF centring term is on (``wc`` is not 0, or is traced)."""
+        return isinstance(self.wc, jax.core.Tracer) or self.wc != 0
+
+    @property
+    def uses_sdf(self) -> bool:
+        """Whether any of the three SDF extensions needs the shape diameter."""
+        return self.centring or self.sdf_weights or self.sdf_grouping
+
+    @classmethod
+    def with_sdf(cls, centring: bool = True, weights: bool = True, grouping: bool = True,
+                 **kw) -> ContractionParams:
+        """Parameters with the chosen SDF extensions on (all three by default), the centring
+        weight at ``constants.SDF_WC``; other fields as in ``kw``."""
+        return cls(wc=C.SDF_WC if centring else 0.0, sdf_weights=weights,
+                   sdf_grouping=grouping, **kw)
 
     def to_dict(self) -> dict:
         """Plain Python numbers (for JSON): floats for leaves, the static fields as they are."""
@@ -255,7 +299,7 @@ def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams, hierarchy=None
 
 
 def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: ContractionParams,
-              hierarchy=None, centres=None):
+              hierarchy=None, centres=None, sdf_scale=None):
     vmask = nb.vertex_mask
     area0 = lap.one_ring_areas(x0, nb)
     total0 = jnp.sum(area0)
@@ -275,7 +319,8 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
         # the static maximum, and a solve costs as much as any other once the shape has stopped.
         x_new, info = jax.lax.cond(
             done, lambda: (x, SolveInfo(jnp.int32(0), jnp.zeros((), x.dtype))),
-            lambda: step(x, wl, wh, nb, p, hierarchy, wc, centres))
+            lambda: step(x, wl, wh, nb, p, hierarchy,
+                         None if wc is None else wc * (wl / wl_init), centres))
         area = lap.one_ring_areas(x_new, nb)
         ratio = jnp.sum(area) / total0
         vratio = jnp.where(closed, jnp.abs(_volume(x_new, faces, face_mask)) / vol0, 1.0)
@@ -299,6 +344,9 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
         # A point with no triangle around it (a degenerate cloud neighbourhood) has no area to
         # follow: it keeps W_H⁰.
         growth = jnp.where(area0 > C.TINY, growth, 1.0)
+        if sdf_scale is not None:
+            # Seed eq. 10: W_H,i / (SDFnorm_i (1 − bias) + bias); sdf_scale holds SDFnorm_i.
+            growth = growth / (sdf_scale * (1.0 - p.sdf_bias) + p.sdf_bias)
         wh_new = jnp.minimum(p.wh0 * growth, C.WH_CAP)
         wh_next = jnp.where(done, wh, jnp.where(vmask, wh_new, p.wh0))
         done = done | stop_now
@@ -316,6 +364,22 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
 _contract_jit = jax.jit(_contract)
 
 
+def sdf_norm(sdf: np.ndarray) -> np.ndarray:
+    """SDF normalised to [0, 1] (seed eq. 9), (n,) → (n,).
+
+    Departs from the seed's ``(SDF − min) / (max − min)``: the range is that of the 1st to 99th
+    percentile and values outside it are clipped, so that a few rays escaping through a gap (or
+    a vertex in a crease) do not squeeze every other value towards 0. A shape of uniform
+    thickness (range below 10⁻⁶ of the largest value) gets 1 everywhere: eq. 10 then leaves
+    ``W_H`` as it is.
+    """
+    sdf = np.asarray(sdf, dtype=np.float64)
+    lo, hi = np.percentile(sdf, [1.0, 99.0])
+    if not hi - lo > 1e-6 * max(abs(hi), C.TINY):
+        return np.ones_like(sdf)
+    return np.clip((sdf - lo) / (hi - lo), 0.0, 1.0)
+
+
 def size_bucket(n: int) -> int:
     """Round ``n`` up to a size bucket (steps of 1/8 of a power of two) to limit recompilation."""
     if n <= 256:
@@ -325,7 +389,7 @@ def size_bucket(n: int) -> int:
 
 
 def contract(graph, params: ContractionParams | None = None, *, positions=None, centres=None,
-             jit: bool = True, pad: bool = True) -> ContractionResult:
+             sdf=None, jit: bool = True, pad: bool = True) -> ContractionResult:
     """Contract a mesh graph towards its curve skeleton.
 
     Parameters
@@ -338,7 +402,10 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
         array here is differentiable.
     centres : (n, 3) array, optional
         Targets ``C`` of the centring term in the normalised frame, used when ``params.wc`` is
-        not 0; by default ``v − SDF/2 · n`` from :func:`jaxskel.sdf.graph_sdf`.
+        not 0; by default ``v − SDF/2 · n``.
+    sdf : (n,) array, optional
+        Shape diameter per graph vertex in the input's units, for the centring term and the SDF
+        weights; by default :func:`jaxskel.sdf.graph_sdf` when either is on.
     jit : bool
         Run compiled (default) or op by op (for debugging; same result).
     pad : bool
@@ -382,22 +449,26 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     face_mask = np.zeros(f_pad, bool)
     face_mask[: len(f)] = True
     closed = bool(graph.report.get("closed", False))
-    c_pad = None
-    if isinstance(p.wc, jax.core.Tracer) or p.wc != 0:
-        if centres is None:
-            from .sdf import graph_sdf
+    c_pad = s_pad = None
+    if sdf is None and (p.sdf_weights or (p.centring and centres is None)):
+        from .sdf import graph_sdf
 
-            centres = graph.positions + (0.5 * graph_sdf(graph) / graph.scale)[:, None] * \
+        sdf = graph_sdf(graph)
+    if p.centring:
+        if centres is None:
+            centres = graph.positions + (0.5 * np.asarray(sdf) / graph.scale)[:, None] * \
                 graph.inward_normals()
         c_pad = jnp.zeros((n_pad, 3), dtype=x.dtype).at[:n].set(centres)
+    if p.sdf_weights:
+        s_pad = jnp.ones(n_pad, dtype=x.dtype).at[:n].set(sdf_norm(np.asarray(sdf)))
     fn = _contract_jit if jit else _contract
     if not jit:
         with jax.disable_jit():
             xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
-                                      jnp.bool_(closed), p, hierarchy, c_pad)
+                                      jnp.bool_(closed), p, hierarchy, c_pad, s_pad)
     else:
         xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
-                                  jnp.bool_(closed), p, hierarchy, c_pad)
+                                  jnp.bool_(closed), p, hierarchy, c_pad, s_pad)
     xs = xs[:n]
     result = ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
     sv = np.linalg.svd(graph.positions - graph.positions.mean(axis=0), compute_uv=False)
@@ -407,9 +478,10 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
             "volume to contract; it shrinks within its plane instead, and the result is a "
             "curve inside the sheet rather than a curve skeleton of a solid.",
             ContractionWarning, stacklevel=2)
-    elif not any(isinstance(a, jax.core.Tracer) for a in (reason, hist.area_ratio, xs)) and \
-            REASONS[int(reason)] in ("stalled", "unstable",
-                                                                              "max_iterations"):
+    elif not p.centring and \
+            not any(isinstance(a, jax.core.Tracer) for a in (reason, hist.area_ratio, xs)) and \
+            REASONS[int(reason)] in ("stalled", "unstable", "max_iterations"):
+        # (With the centring term a wall contracts into a sheet, which keeps its area.)
         ratio = np.asarray(hist.area_ratio)[np.asarray(hist.active)]
         last = float(ratio[-1]) if len(ratio) else 1.0
         if last > 0.3:

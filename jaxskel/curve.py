@@ -66,21 +66,40 @@ class _Graph:
         return self.nodes[alive], edges, new[into[self.vertex_node]], self.radii[alive]
 
 
-def merge_close(nodes, edges, vertex_node, radii, relative: float = C.MERGE_RELATIVE):
-    """Merge the two ends of every edge shorter than ``relative`` × the smaller end radius,
-    unless they share a neighbour (merging those would close a triangle and lose a loop).
+def merge_close(nodes, edges, vertex_node, radii, relative: float = C.MERGE_RELATIVE,
+                limit=None, keep_limbs: bool = False, half_edge: bool = False):
+    """Merge the two ends of every edge shorter than both ends' limits, unless they share a
+    neighbour (merging those would close a triangle and lose a loop).
+
+    Parameters
+    ----------
+    nodes : (K, 3), edges : (E, 2), vertex_node : (N,), radii : (K,)
+    relative : float
+        Default limit of a node: ``relative`` × its radius.
+    limit : (K,) float, optional
+        Per-node merge distance in the nodes' units instead (the SDF grouping distance of seed
+        eq. 8). A merged node takes the vertex-count-weighted mean of its parts' limits, as it
+        does of their positions and radii.
+    keep_limbs : bool
+        Never merge a leaf into a junction: limbs shorter than the limit survive as one edge
+        (pruning, not merging, decides which short branches are bumps).
+    half_edge : bool
+        Merge as a half-edge collapse, as the seed's grouping does: the node with more vertices
+        keeps its position and radius (a mean of two centred nodes on a bent tube is not
+        centred), instead of the vertex-weighted mean.
 
     Returns ``(nodes, edges, vertex_node, radii)``.
     """
     g = _Graph(nodes, edges, vertex_node, radii)
+    lim = relative * g.radii if limit is None else np.asarray(limit, dtype=np.float64).copy()
     count = np.bincount(g.vertex_node, minlength=len(g.nodes)).astype(np.float64)
     e = unique_edges(edges)
     if len(e) == 0:
         return g.result()
     length = np.linalg.norm(g.nodes[e[:, 0]] - g.nodes[e[:, 1]], axis=1)
-    score = length / np.maximum(np.minimum(g.radii[e[:, 0]], g.radii[e[:, 1]]), 1e-300)
+    score = length / np.maximum(np.minimum(lim[e[:, 0]], lim[e[:, 1]]), 1e-300)
     for idx in np.argsort(score, kind="stable"):
-        if score[idx] >= relative:
+        if score[idx] >= 1.0:
             break
         a, b = (int(v) for v in e[idx])
         while not g.alive[a]:
@@ -90,11 +109,20 @@ def merge_close(nodes, edges, vertex_node, radii, relative: float = C.MERGE_RELA
         if a == b or b not in g.adj[a]:
             continue
         d = np.linalg.norm(g.nodes[a] - g.nodes[b])
-        if d >= relative * min(g.radii[a], g.radii[b]) or g.adj[a] & g.adj[b]:
+        if d >= min(lim[a], lim[b]) or g.adj[a] & g.adj[b]:
+            continue
+        degrees = sorted((len(g.adj[a]), len(g.adj[b])))
+        if keep_limbs and degrees[0] == 1 and degrees[1] >= 3:
             continue
         keep, gone = (a, b) if count[a] >= count[b] else (b, a)
-        g.merge(keep, gone, count[keep], count[gone])
-        count[keep] += count[gone]
+        total = count[keep] + count[gone]
+        if total > 0:
+            lim[keep] = (count[keep] * lim[keep] + count[gone] * lim[gone]) / total
+        if half_edge:
+            g.merge(keep, gone, 1.0, 0.0)
+        else:
+            g.merge(keep, gone, count[keep], count[gone])
+        count[keep] = total
     return g.result()
 
 

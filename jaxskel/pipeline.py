@@ -24,6 +24,8 @@ from .curve import (
     segment_skeleton,
 )
 from .meshgraph import MeshGraph, load
+from .sdf import graph_sdf
+from .sheet import absorbed_nodes, sheet_complex, sheet_nodes, sheet_vertices
 from .simplify import collapse, refine_embedding
 from .skeleton import Skeleton
 
@@ -53,36 +55,70 @@ def _plain(value):
     return str(value)
 
 
-def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple[Skeleton, dict]:
-    """Connectivity surgery on a contracted graph, then refinement, merging and pruning.
+def _compact(nodes, edges, vertex_node):
+    """Keep the nodes that still have vertices, and the edges between them; returns
+    (nodes, edges, vertex_node, kept (K,) bool)."""
+    used = np.bincount(vertex_node, minlength=len(nodes)) > 0
+    new = np.cumsum(used) - 1
+    e = np.asarray(edges, np.int64).reshape(-1, 2)
+    e = e[used[e].all(axis=1)]
+    return nodes[used], new[e], new[vertex_node], used
 
-    Parameters
-    ----------
-    graph : MeshGraph
-    contracted : (n, 3) float
-        Contracted positions in the graph's normalised frame.
 
-    Returns
-    -------
-    skeleton : Skeleton
-        In the input's units, over the input's vertices.
-    info : dict
-        Collapse rounds and node counts before and after clean-up.
-    """
-    contracted = np.asarray(contracted, dtype=np.float64)
-    col = collapse(contracted, graph.faces)
+def _sheet_split(graph: MeshGraph, contracted: np.ndarray):
+    """Interior sheet vertices (n,) and sheet faces (F,) of a contracted graph."""
+    f = graph.faces
+    on_sheet = sheet_vertices(contracted, -graph.inward_normals(), f)
+    sheet_face = on_sheet[f].all(axis=1)
+    in_curve = np.zeros(graph.n, bool)
+    in_curve[f[~sheet_face].ravel()] = True
+    interior = on_sheet & ~in_curve
+    if not interior.any() or sheet_face.all():
+        interior[:], sheet_face[:] = False, False
+    return interior, sheet_face
+
+
+def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, sdf, ggt, gmt, info):
+    """Refinement, grouping, merging, pruning, centring and containment of the surgery's graph,
+    over the input vertices that are not ``excluded``."""
     nodes = refine_embedding(col.node_of_vertex, col.nodes, contracted, graph.positions)
     nodes_in = graph.to_input_units(nodes)
-    vertex_node = col.node_of_vertex[graph.vertex_of_input]
-    points = graph.input_vertices
-    outliers = graph.outliers if graph.outliers is not None and graph.outliers.any() else None
-    if outliers is not None:  # a cloud's outliers do not shape the skeleton
-        vertex_node, points = vertex_node[~outliers], points[~outliers]
-    base = Skeleton.from_graph(nodes_in, col.edges, vertex_node, points)
-    info = {"collapse_rounds": int(col.rounds), "nodes_collapsed": len(col.nodes)}
+    vertex_node = col.node_of_vertex[graph.vertex_of_input][~excluded]
+    points = graph.input_vertices[~excluded]
+    nodes_in, edges, vertex_node, kept = _compact(nodes_in, col.edges, vertex_node)
+    base = Skeleton.from_graph(nodes_in, edges, vertex_node, points)
+    limit = None
+    if sdf is not None:
+        # Seed eq. 8, as half-edge collapses between adjacent nodes. Departures: the seed adds
+        # the condition to its surgery's collapses; here the surgery runs unchanged and the
+        # grouping merges adjacent nodes of its result, never across a triangle of nodes (a
+        # loop) and never a leaf into a junction (a limb). And only nodes that did not contract
+        # group: those whose vertices still spread, in contracted space, over more than
+        # GROUP_SPREAD · SDF/2. The seed's aim is that "contracted parts remain unchanged";
+        # grouping every node within ggt · diag coarsens well-contracted skeletons and took
+        # the torus's median centredness from 0.006 to 0.017.
+        k = len(base.nodes)
+        per_vertex = np.asarray(sdf, dtype=np.float64)[graph.vertex_of_input][~excluded]
+        cnt = np.bincount(base.vertex_node, minlength=k)
+        node_sdf = np.bincount(base.vertex_node, weights=per_vertex, minlength=k) / \
+            np.maximum(cnt, 1)
+        node_sdf[cnt == 0] = np.median(per_vertex)
+        of = col.node_of_vertex
+        gap = np.sum((contracted - col.nodes[of]) ** 2, axis=1)
+        spread = np.sqrt(np.bincount(of, weights=gap, minlength=len(col.nodes)) /
+                         np.maximum(np.bincount(of, minlength=len(col.nodes)), 1))[kept]
+        loose = spread * graph.scale > C.GROUP_SPREAD * node_sdf / 2.0
+        limit = np.maximum(np.where(loose, ggt * graph.diagonal + gmt * node_sdf / 2.0, 0.0),
+                           C.MERGE_RELATIVE * base.radii)
+        info["loose_nodes"] = int(loose.sum())
     nodes_in, edges, vertex_node, radii = merge_close(base.nodes, base.edges, base.vertex_node,
-                                                      base.radii)
+                                                      base.radii, limit=limit,
+                                                      keep_limbs=limit is not None,
+                                                      half_edge=limit is not None)
+    if sdf is not None:
+        info["grouped_nodes"] = len(base.nodes) - len(nodes_in)
     nodes_in, edges, vertex_node, radii = prune_twigs(nodes_in, edges, vertex_node, radii)
+    info["nodes"] = len(nodes_in)
     skel = Skeleton.from_graph(nodes_in, edges, vertex_node, points)
     skel = densify(skel, points)
     # Surface area per input vertex (a third of its faces'), so slab centroids are those of the
@@ -91,8 +127,8 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple
     face_area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
                                      axis=1)
     area = np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=graph.n)
-    of_point = graph.vertex_of_input if outliers is None else graph.vertex_of_input[~outliers]
-    centred = recentre(skel, points, weights=area[of_point], smoothing=0.5)
+    centred = recentre(skel, points, weights=area[graph.vertex_of_input[~excluded]],
+                       smoothing=0.5)
     if graph.report.get("closed"):
         tree = graph.face_tree()
         # Keep a centred node only where it stays inside the model.
@@ -105,21 +141,92 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray) -> tuple
         centred, contained = contain(centred, points, graph.vertices, graph.inward_normals(), tree,
                                      C.CONTAIN_SPACING * graph.diagonal)
         info.update(contained)
-    info["nodes"] = len(nodes_in)
+    return centred
+
+
+def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray, *, sdf=None,
+                              ggt: float = 0.05, gmt: float = 1.25,
+                              sheets: bool = False) -> tuple[Skeleton, dict]:
+    """Connectivity surgery on a contracted graph, then refinement, merging and pruning.
+
+    Parameters
+    ----------
+    graph : MeshGraph
+    contracted : (n, 3) float
+        Contracted positions in the graph's normalised frame.
+    sdf : (n,) float, optional
+        Shape diameter per graph vertex (input units). With it, adjacent nodes closer than the
+        local grouping distance ``ggt · diag + gmt · SDF/2`` are merged (seed eq. 8), where a
+        node's SDF is the mean over its vertices.
+    ggt, gmt : float
+        Global grouping tolerance (fraction of the bounding-box diagonal) and SDF multiplier.
+    sheets : bool
+        Keep the parts that contracted into two-sided sheets as triangles
+        (:mod:`jaxskel.sheet`): their faces are left out of the surgery, their vertices are
+        clustered into sheet nodes, and ``Skeleton.faces`` holds the sheet's triangles.
+
+    Returns
+    -------
+    skeleton : Skeleton
+        In the input's units, over the input's vertices.
+    info : dict
+        Collapse rounds and node counts before and after clean-up.
+    """
+    contracted = np.asarray(contracted, dtype=np.float64)
+    f = graph.faces
+    if sheets:
+        interior, sheet_face = _sheet_split(graph, contracted)
+    else:
+        interior, sheet_face = np.zeros(graph.n, bool), np.zeros(len(f), bool)
+    col = collapse(contracted, f[~sheet_face])
+    info = {"collapse_rounds": int(col.rounds), "nodes_collapsed": len(col.nodes)}
+    if interior.any():
+        # Curve nodes whose vertices contracted onto the sheet (its rim, where the two sides of
+        # the wall meet) join it; left to the surgery, the rim's open strip of faces would
+        # collapse into a tangle of loops along the sheet's edge.
+        absorbed = absorbed_nodes(contracted, col.node_of_vertex, interior, C.SHEET_CELL)
+        interior |= absorbed[col.node_of_vertex]
+        sheet_face |= interior[f].any(axis=1)
+    outliers = graph.outliers if graph.outliers is not None and graph.outliers.any() else None
+    # Input vertices that do not shape the curve skeleton: a cloud's outliers (mapped to their
+    # nearest inlier's node at the end), and the vertices of a sheet.
+    sheet_input = interior[graph.vertex_of_input]
+    excluded = sheet_input if outliers is None else (outliers | sheet_input)
+    if excluded.all():
+        curve = Skeleton(np.zeros((0, 3)), np.zeros((0, 2), np.int64), np.zeros(0, np.int64),
+                         np.zeros(0))
+        info["nodes"] = 0
+    else:
+        curve = _curve_skeleton(graph, contracted, col, excluded, sdf, ggt, gmt, info)
+    full = np.empty(len(excluded), dtype=np.int64)
+    full[~excluded] = curve.vertex_node
     if outliers is not None:
         # Each outlier takes the node of its nearest inlier.
-        full = np.empty(len(outliers), dtype=centred.vertex_node.dtype)
-        full[~outliers] = centred.vertex_node
-        full[outliers] = centred.vertex_node[cKDTree(points).query(
+        inl = ~excluded
+        full[outliers] = curve.vertex_node[cKDTree(graph.input_vertices[inl]).query(
             graph.input_vertices[outliers])[1]]
-        centred = centred.with_(vertex_node=full)
-    return centred, info
+    if not interior.any():
+        return curve.with_(vertex_node=full), info
+    # The sheet: its vertices' clusters become nodes after the curve nodes; its faces, mapped
+    # onto the nodes, become the skeleton's triangles and join the sheet to the curves.
+    sheet_of, sheet_pts = sheet_nodes(contracted, f, interior, C.SHEET_CELL)
+    k = len(curve.nodes)
+    full[sheet_input] = k + sheet_of[graph.vertex_of_input[sheet_input]]
+    node_of_graph = np.empty(graph.n, dtype=np.int64)
+    node_of_graph[graph.vertex_of_input] = full
+    triangles, sheet_edges = sheet_complex(f, node_of_graph, sheet_face)
+    nodes = np.concatenate([curve.nodes, graph.to_input_units(sheet_pts)])
+    edges = np.concatenate([curve.edges, sheet_edges])
+    skel = Skeleton.from_graph(nodes, edges, full, graph.input_vertices, faces=triangles)
+    info.update(sheet_nodes=len(sheet_pts), sheet_triangles=len(triangles),
+                sheet_vertices=int(interior.sum()))
+    return skel, info
 
 
 def skeletonize(source, params: ContractionParams | None = None, *, segments: bool = False,
                 quiet: bool = True, bridge: bool = True,
                 max_vertices: int | None = C.SKELETON_MAX_VERTICES, points="auto",
-                k: int | None = None) -> Skeleton:
+                k: int | None = None, reliability: bool | None = None) -> Skeleton:
     """Extract the curve skeleton of a triangle mesh.
 
     Parameters
@@ -142,6 +249,10 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
         the mesh path and everything else the point path.
     k : int, optional
         Neighbours per point on the point path.
+    reliability : bool, optional
+        Measure the skeleton's reliability on closed meshes (seed §3.3.1, see
+        :func:`jaxskel.quality.reliability`) into ``diagnostics["reliability"]``; by default
+        when an SDF extension is on.
 
     Returns
     -------
@@ -171,8 +282,16 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
         say(f"graph: {graph.n} vertices{coarse}, {len(graph.faces)} faces, "
             f"{graph.report['components']} component(s), {graph.report['bridges']} bridge(s)")
 
+    sdf = None
+    if p.uses_sdf:
+        t = time.perf_counter()
+        sdf = graph_sdf(graph)
+        timings["sdf"] = time.perf_counter() - t
+        say(f"shape diameter: median {float(np.median(sdf)):.3g}, range "
+            f"{float(sdf.min()):.3g}–{float(sdf.max()):.3g} ({timings['sdf']:.2f} s)")
+
     t = time.perf_counter()
-    result = contract(graph, p)
+    result = contract(graph, p, sdf=sdf)
     contracted = np.asarray(jax.block_until_ready(result.normalised))
     timings["contract"] = time.perf_counter() - t
     hist = result.history
@@ -185,7 +304,9 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
         f"({timings['contract']:.2f} s)")
 
     t = time.perf_counter()
-    skel, info = skeleton_from_contraction(graph, contracted)
+    skel, info = skeleton_from_contraction(graph, contracted,
+                                           sdf=sdf if p.sdf_grouping else None,
+                                           ggt=p.ggt, gmt=p.gmt, sheets=p.centring)
     timings["skeleton"] = time.perf_counter() - t
     if segments:
         t = time.perf_counter()
@@ -193,6 +314,17 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
                                 inside=graph.face_tree().inside
                                 if graph.report.get("closed") else None)
         timings["segments"] = time.perf_counter() - t
+    if (p.uses_sdf if reliability is None else reliability) and graph.report.get("closed"):
+        from .quality import reliability as _reliability
+
+        t = time.perf_counter()
+        info["reliability"] = _reliability(graph.vertices, graph.faces, graph.input_vertices,
+                                           skel.nodes[skel.vertex_node])
+        timings["reliability"] = time.perf_counter() - t
+        say(f"reliability: {info['reliability']:.4f} of the vertices see their node along a "
+            "segment inside the mesh")
+    if len(skel.faces):
+        say(f"sheets: {len(skel.faces)} triangles over {info.get('sheet_nodes', 0)} nodes")
     timings["total"] = time.perf_counter() - t0
     say(f"skeleton: {len(skel.nodes)} nodes, {len(skel.edges)} edges, {len(skel.leaves)} leaves, "
         f"cycle rank {skel.cycle_rank} ({timings['total']:.2f} s in all)")

@@ -218,7 +218,7 @@ def render(
 
     if len(nodes):
         for frame in frames:
-            _draw_skeleton(draw, frame, nodes, edges, node_colors, line_width)
+            _draw_skeleton(draw, frame, nodes, edges, node_colors, line_width, faces_skeleton)
 
     for frame in frames:
         draw.text((frame.x0 + 6, frame.y0 + 4), frame.name, fill=_LABEL_COLOR)
@@ -409,10 +409,15 @@ def _draw_skeleton(
     edges: np.ndarray,
     node_colors: np.ndarray | None,
     width: int,
+    sheet: np.ndarray | None = None,
 ) -> None:
-    """Curves (white halo, then colour, far to near), then node dots (far to near)."""
+    """Curves (white halo, then colour, far to near), then node dots (far to near). Nodes of
+    sheet triangles get small dots: inside a sheet, degree says nothing about leaves or
+    junctions."""
     xy, depth = frame.project(nodes)
     degree = np.bincount(edges.ravel(), minlength=len(nodes))
+    if sheet is not None and len(sheet):
+        degree[np.unique(sheet)] = 2
     if len(edges):
         order = np.argsort(depth[edges].mean(axis=1), kind="stable")
         segments = xy[edges[order]].reshape(-1, 4).tolist()

@@ -6,6 +6,10 @@ regular grid. The result is a watertight, consistently oriented 2-manifold, a si
 component, whose skeleton has a known number of leaves (``Figure.limbs``) and independent cycles
 (``Figure.genus``). The medial axes of the tubular parts are returned as polylines for scoring.
 
+Two further figures, `c_shape` and `s_shape` (thick C- and S-curves extruded along z), have a
+non-convex cross-section and a medial *sheet* rather than curves; they return that sheet as a
+triangle mesh (``Figure.sheet``) and are not part of the curve-skeleton set `figures`.
+
 Everything here is plain numpy and deterministic: the same call returns the same arrays.
 
 Here "sdf" means *signed distance function*; the shape diameter function lives in
@@ -24,6 +28,7 @@ from .errors import InputError
 
 __all__ = [
     "Figure",
+    "c_shape",
     "capsule_sdf",
     "cross",
     "cylinder",
@@ -36,6 +41,7 @@ __all__ = [
     "implicit_mesh",
     "pretzel",
     "quadruped",
+    "s_shape",
     "smooth_union",
     "sphere_sdf",
     "star",
@@ -569,6 +575,11 @@ class Figure:
         end. Non-tubular bodies (a palm, a round central body) have no axis of their own.
     axis_radii : tuple of (m_i,) float64
         Tube radius at each point of the matching axis polyline.
+    sheet : tuple of ((s, 3) float64, (T, 3) int64, (s,) float64) or None
+        For figures whose medial structure is a surface rather than curves (`c_shape`,
+        `s_shape`): the medial sheet as a triangle mesh (vertices, faces; orientation
+        meaningless) and the inscribed-ball radius at each of its vertices. ``None`` (the
+        default) for the curve-skeleton figures.
 
     The arrays are read-only copies; copy them again before modifying.
     """
@@ -580,6 +591,7 @@ class Figure:
     genus: int
     axes: tuple[np.ndarray, ...]
     axis_radii: tuple[np.ndarray, ...]
+    sheet: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         # Private read-only copies: the figure cannot change under its users' feet.
@@ -604,6 +616,25 @@ class Figure:
             raise InputError(
                 "Figure: axes and axis_radii must pair up, with one radius per axis point."
             )
+        if self.sheet is not None:
+            sheet_vertices, sheet_faces, sheet_radii = self.sheet
+            sheet = (
+                frozen(sheet_vertices, np.float64),
+                frozen(sheet_faces, np.int64),
+                frozen(sheet_radii, np.float64),
+            )
+            object.__setattr__(self, "sheet", sheet)
+            if (
+                sheet[0].ndim != 2
+                or sheet[0].shape[1] != 3
+                or sheet[1].ndim != 2
+                or sheet[1].shape[1] != 3
+                or sheet[2].shape != (len(sheet[0]),)
+            ):
+                raise InputError(
+                    "Figure: sheet must be (vertices (s, 3), faces (T, 3), radii (s,)), got "
+                    f"shapes {sheet[0].shape}, {sheet[1].shape}, {sheet[2].shape}."
+                )
 
 
 @dataclass(frozen=True)
@@ -1178,6 +1209,298 @@ def thin_limbs(resolution: int = 46, relax_steps: int = FIGURE_RELAX_STEPS) -> F
         0,
         relax_steps,
         extra_axes=[_prolate_axis((0.0, 0.0, 0.0), a, b)],
+    )
+
+
+# --- sheet figures ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Arc:
+    """A circular arc in the xy-plane: centre, radius, start angle and counter-clockwise sweep.
+
+    Angles in radians; ``sweep`` in (0, 2 pi). A clockwise arc is stored as the counter-clockwise
+    arc from its end to its start; ``reverse`` keeps its direction for `points`.
+    """
+
+    center: tuple[float, float]
+    radius: float
+    start: float
+    sweep: float
+    reverse: bool = False
+
+    def distance(self, xy: np.ndarray) -> np.ndarray:
+        """Euclidean distance of (m, 2) points to the arc (the curve itself, not a disc)."""
+        q = xy - np.asarray(self.center, dtype=np.float64)
+        rho = np.linalg.norm(q, axis=1)
+        angle = np.mod(np.arctan2(q[:, 1], q[:, 0]) - self.start, 2.0 * np.pi)
+        ends = self.points(np.array([0.0, 1.0]))
+        to_end = np.min(np.linalg.norm(xy[:, None, :] - ends[None], axis=-1), axis=1)
+        return np.where(angle <= self.sweep, np.abs(rho - self.radius), to_end)
+
+    def points(self, t: np.ndarray) -> np.ndarray:
+        """Points (k, 2) at fractions ``t`` (k,) of the arc, in its direction of travel."""
+        t = 1.0 - t if self.reverse else t
+        theta = self.start + t * self.sweep
+        c = np.asarray(self.center, dtype=np.float64)
+        return c + self.radius * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+
+    def length(self) -> float:
+        return self.radius * self.sweep
+
+
+# Rounding radius of the rims of the sheet figures' end faces, as a fraction of the wall
+# half-thickness: the rims are quarter-round fillets, so the end faces are flat in the middle
+# and the surface has no sharp edge (which marching tetrahedra would blunt unevenly).
+SHEET_RIM_ROUNDING = 0.5
+# The wall must be at least this many grid cells thick: thinner walls (below ~1.8 cells) were
+# seen to pinch into several components or fold over.
+SHEET_MIN_WALL_CELLS = 2.0
+
+
+def _sheet_polyline(arcs: Sequence[_Arc]) -> np.ndarray:
+    """The arcs, joined end to end, as one (k, 2) polyline sampled <= ``AXIS_SPACING`` apart."""
+    pieces = []
+    for i, arc in enumerate(arcs):
+        n = max(2, int(np.ceil(arc.length() / AXIS_SPACING)) + 1)
+        piece = arc.points(np.linspace(0.0, 1.0, n))
+        pieces.append(piece if i == 0 else piece[1:])  # the join point once
+    return np.concatenate(pieces)
+
+
+def _extruded_sheet(
+    call: str,
+    arcs: Sequence[_Arc],
+    half_thickness: float,
+    length: float,
+    resolution: int,
+    relax_steps: int,
+) -> Figure:
+    """Mesh the thick curve ``arcs`` (joined end to end) extruded over ``|z| <= length / 2``.
+
+    The solid is the set of points within ``half_thickness`` of the curve in the xy-plane and
+    with ``|z| <= length / 2``, its end rims rounded with radius
+    ``SHEET_RIM_ROUNDING * half_thickness`` (Quilez's rounded extrusion, an exact sdf).
+    """
+    t, h = float(half_thickness), 0.5 * float(length)
+    r = SHEET_RIM_ROUNDING * t
+
+    def sdf(p: np.ndarray) -> np.ndarray:
+        p = np.asarray(p, dtype=np.float64)
+        curve = np.min([arc.distance(p[:, :2]) for arc in arcs], axis=0)
+        wx = curve - (t - r)
+        wz = np.abs(p[:, 2]) - (h - r)
+        outside = np.hypot(np.maximum(wx, 0.0), np.maximum(wz, 0.0))
+        return outside + np.minimum(np.maximum(wx, wz), 0.0) - r
+
+    line = _sheet_polyline(arcs)
+    # Bounding box of the arcs from dense samples (within 1e-5 of exact; the margin covers it).
+    dense = np.concatenate([arc.points(np.linspace(0.0, 1.0, 721)) for arc in arcs])
+    lo = np.append(dense.min(axis=0) - t, -h)
+    hi = np.append(dense.max(axis=0) + t, h)
+    spacing = float((hi - lo).max()) / resolution
+    if 2.0 * t < SHEET_MIN_WALL_CELLS * spacing:
+        raise InputError(
+            f"{call}: the wall (2 * half_thickness = {2.0 * t:g}) must be at least "
+            f"{SHEET_MIN_WALL_CELLS:g} grid cells ({spacing:g} each) thick; raise the resolution "
+            f"to at least {int(np.ceil(SHEET_MIN_WALL_CELLS * (hi - lo).max() / (2.0 * t)))}."
+        )
+    margin = 2.5 * spacing
+    vertices, faces = implicit_mesh(sdf, lo - margin, hi + margin, resolution, relax_steps)
+
+    # Medial sheet: the curve swept over |z| <= h - t, where the inscribed ball (radius t)
+    # touches both walls. Nearer the ends the medial surface forks towards the rounded rims.
+    k = len(line)
+    nz = max(2, int(np.ceil(2.0 * (h - t) / AXIS_SPACING)) + 1)
+    z = np.linspace(-(h - t), h - t, nz)
+    sheet_vertices = np.concatenate([np.column_stack([line, np.full(k, zi)]) for zi in z])
+    i, j = np.meshgrid(np.arange(nz - 1), np.arange(k - 1), indexing="ij")
+    a = (i * k + j).reshape(-1)
+    quads = np.stack([a, a + 1, a + k + 1, a + k], axis=1)
+    sheet_faces = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]).astype(np.int64)
+
+    axis = np.column_stack([line, np.zeros(k)])
+    return Figure(
+        name=call,
+        vertices=vertices,
+        faces=faces,
+        limbs=0,
+        genus=0,
+        axes=(axis,),
+        axis_radii=(np.full(k, t),),
+        sheet=(sheet_vertices, sheet_faces, np.full(len(sheet_vertices), t)),
+    )
+
+
+def _check_sheet_sizes(call: str, half_thickness: float, length: float, radius: float) -> None:
+    if not 0.0 < 2.0 * half_thickness < radius:
+        raise InputError(
+            f"{call}: need 0 < 2 * half_thickness < radius, got half_thickness={half_thickness}, "
+            f"radius={radius}."
+        )
+    if not length > 4.0 * half_thickness:
+        raise InputError(
+            f"{call}: need length > 4 * half_thickness, got length={length}, "
+            f"half_thickness={half_thickness}."
+        )
+
+
+def _curl_gap(radius: float, sweep: float) -> float:
+    """Distance between the tips of an arc sweeping ``sweep`` > 180 degrees (else ``inf``)."""
+    if sweep <= 180.0:
+        return float("inf")
+    return float(2.0 * radius * np.sin(np.radians(360.0 - sweep) / 2.0))
+
+
+def _check_sheet_gap(call: str, gap: float, half_thickness: float) -> None:
+    if not gap > 4.0 * half_thickness:
+        raise InputError(
+            f"{call}: a tip comes within {gap:g} of another part of the medial curve, which "
+            f"must exceed twice the wall (4 * half_thickness = {4.0 * half_thickness:g}) to keep "
+            "the walls apart; reduce sweep or half_thickness."
+        )
+
+
+def c_shape(
+    radius: float = 0.6,
+    sweep: float = 270.0,
+    half_thickness: float = 0.12,
+    length: float = 1.6,
+    resolution: int = 22,
+    relax_steps: int = FIGURE_RELAX_STEPS,
+) -> Figure:
+    """A C: a thick circular arc in the xy-plane extruded along z, centred at the origin.
+
+    The cross-section (any plane ``z = const`` away from the ends) is the set of points within
+    ``half_thickness`` of the arc of radius ``radius`` about the z-axis that sweeps ``sweep``
+    degrees symmetrically about the -x direction, so the C opens towards +x. It is not convex:
+    a curve skeleton through the centroids of the cross-sections would run outside the solid
+    (in the C's hollow), and the proper medial structure is a sheet, the arc swept along z.
+    The end faces ``z = +-length / 2`` are flat with rims rounded to ``half_thickness / 2``.
+    Genus 0, one component.
+
+    Parameters
+    ----------
+    radius : float, optional
+        Radius of the medial arc, figure units.
+    sweep : float, optional
+        Angle the arc sweeps, degrees, in (0, 360). Above 180 degrees the C curls back and the
+        gap between its tips must stay wider than the wall:
+        ``2 * radius * sin((360 - sweep) / 2) > 4 * half_thickness``.
+    half_thickness : float, optional
+        Half the wall thickness (the inscribed-ball radius on the sheet), less than
+        ``radius / 2``.
+    length : float, optional
+        Extent along z, end faces included; more than ``4 * half_thickness``.
+    resolution : int, optional
+        Grid cells along the longest side (the length along z by default); the wall must be at
+        least ``SHEET_MIN_WALL_CELLS`` (2) cells thick.
+    relax_steps : int, optional
+        See `implicit_mesh`.
+
+    Returns
+    -------
+    Figure
+        ``limbs=0`` (a sheet has no leaves), ``genus=0``. ``axes`` holds one polyline, the
+        medial arc at mid-height ``z = 0``, with ``axis_radii = half_thickness`` throughout;
+        ``sheet`` holds the medial sheet: the arc swept over
+        ``|z| <= length / 2 - half_thickness``, radius ``half_thickness`` at every vertex.
+
+    Raises
+    ------
+    InputError
+        If the sizes are out of range or the resolution too coarse for the wall.
+
+    Examples
+    --------
+    >>> fig = c_shape()
+    >>> fig.limbs, fig.genus, fig.sheet is not None
+    (0, 0, True)
+    """
+    _check_resolution("c_shape", resolution)
+    _check_sheet_sizes("c_shape", half_thickness, length, radius)
+    if not 0.0 < sweep < 360.0:
+        raise InputError(f"c_shape: sweep must lie in (0, 360) degrees, got {sweep}.")
+    _check_sheet_gap("c_shape", _curl_gap(radius, sweep), half_thickness)
+    s = np.radians(sweep)
+    arc = _Arc((0.0, 0.0), float(radius), np.pi - 0.5 * s, float(s))
+    return _extruded_sheet("c_shape", [arc], half_thickness, length, resolution, relax_steps)
+
+
+def s_shape(
+    radius: float = 0.6,
+    sweep: float = 270.0,
+    half_thickness: float = 0.12,
+    length: float = 1.6,
+    resolution: int = 28,
+    relax_steps: int = FIGURE_RELAX_STEPS,
+) -> Figure:
+    """An S: two thick arcs of opposite turn, joined end to end, extruded along z.
+
+    The medial curve in the xy-plane is an arc of radius ``radius`` about ``(0, radius)``,
+    travelled counter-clockwise over ``sweep`` degrees into the origin, followed by the arc
+    about ``(0, -radius)`` travelled clockwise over ``sweep`` degrees out of it; the two share
+    the tangent +x at the origin, so the curve is smooth. With the default 270 degrees the upper
+    arc starts at ``(radius, radius)`` and the lower one ends at ``(-radius, -radius)``: an S
+    about ``4 * radius`` tall. The solid is the set of points within ``half_thickness`` of that
+    curve with ``|z| <= length / 2``, end rims rounded to ``half_thickness / 2``. The
+    cross-section is not convex and the medial structure is a sheet (the curve swept along z).
+    Genus 0, one component.
+
+    Parameters
+    ----------
+    radius : float, optional
+        Radius of both medial arcs, figure units.
+    sweep : float, optional
+        Angle each arc sweeps, degrees, from 90 to 300. Each tip must stay more than
+        ``4 * half_thickness`` away from the other arc and (above 180 degrees) from the rest of
+        its own arc, as for `c_shape`.
+    half_thickness : float, optional
+        Half the wall thickness, less than ``radius / 2``.
+    length : float, optional
+        Extent along z, end faces included; more than ``4 * half_thickness``.
+    resolution : int, optional
+        Grid cells along the longest side (the height of the S by default); the wall must be at
+        least ``SHEET_MIN_WALL_CELLS`` (2) cells thick.
+    relax_steps : int, optional
+        See `implicit_mesh`.
+
+    Returns
+    -------
+    Figure
+        ``limbs=0``, ``genus=0``. ``axes`` holds one polyline, the whole medial S-curve at
+        mid-height ``z = 0`` (from the upper tip through the origin to the lower tip), with
+        ``axis_radii = half_thickness``; ``sheet`` is that curve swept over
+        ``|z| <= length / 2 - half_thickness``.
+
+    Raises
+    ------
+    InputError
+        If the sizes are out of range or the resolution too coarse for the wall.
+
+    Examples
+    --------
+    >>> fig = s_shape()
+    >>> fig.limbs, fig.genus, len(fig.axes)
+    (0, 0, 1)
+    """
+    _check_resolution("s_shape", resolution)
+    _check_sheet_sizes("s_shape", half_thickness, length, radius)
+    if not 90.0 <= sweep <= 300.0:
+        raise InputError(f"s_shape: sweep must lie in [90, 300] degrees, got {sweep}.")
+    s = np.radians(sweep)
+    r = float(radius)
+    upper = _Arc((0.0, r), r, 1.5 * np.pi - s, float(s))
+    lower = _Arc((0.0, -r), r, 0.5 * np.pi - s, float(s), reverse=True)
+    # Each tip must stay clear of the other arc, and of its own arc as the C's tips.
+    gap = min(
+        float(lower.distance(upper.points(np.array([0.0])))[0]),
+        float(upper.distance(lower.points(np.array([1.0])))[0]),
+        _curl_gap(r, sweep),
+    )
+    _check_sheet_gap("s_shape", gap, half_thickness)
+    return _extruded_sheet(
+        "s_shape", [upper, lower], half_thickness, length, resolution, relax_steps
     )
 
 

@@ -291,7 +291,13 @@ class Skeleton:
 
     @property
     def cycle_rank(self) -> int:
-        """E − V + C: the number of independent loops."""
+        """The number of independent loops: E − V + C for a curve skeleton; with sheet
+        triangles, the loops that no triangle fills (the first Betti number of the complex, see
+        :func:`jaxskel.sheet.first_betti`)."""
+        if len(self.faces):
+            from .sheet import first_betti
+
+            return first_betti(len(self.nodes), self.edges, self.faces)
         k = len(self.nodes)
         if k == 0:
             return 0

@@ -77,3 +77,20 @@ def test_points_and_mesh_flags(tmp_path):
         d = json.loads(out.read_text())
         assert bool(d["diagnostics"]["graph"].get("cloud")) == cloud
         assert len(d["vertex_node"]) == len(f.vertices)
+
+
+def test_skeletonize_with_sdf_flags(tmp_path, capsys):
+    from jaxskel import shapes
+
+    f = shapes.c_shape()
+    src = tmp_path / "c.off"
+    trimesh.Trimesh(f.vertices, f.faces, process=False).export(src)
+    out = tmp_path / "c.json"
+    assert main(["skeletonize", str(src), "-o", str(out), "--sdf-centre",
+                 "--preview", str(tmp_path / "c.png")]) == 0
+    d = json.loads(out.read_text())
+    assert len(d["faces"]) > 100 and d["params"]["wc"] > 0 and not d["params"]["sdf_weights"]
+    assert d["diagnostics"]["reliability"] > 0.99
+    err = capsys.readouterr().err
+    assert "shape diameter" in err and "sheets:" in err and "reliability" in err
+    assert (tmp_path / "c.png").stat().st_size > 0

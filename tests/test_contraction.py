@@ -145,7 +145,8 @@ def test_params_validation():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         leaves = jax.tree_util.tree_leaves(ContractionParams())
-    assert len(leaves) == 5  # wl0, wh0, sl, wh_exponent, wc are the differentiable leaves
+    # wl0, wh0, sl, wh_exponent, wc and sdf_bias are the differentiable leaves
+    assert len(leaves) == 6
 
 
 def test_centring_term_pulls_towards_the_targets_in_least_squares():
@@ -173,3 +174,40 @@ def test_centring_term_in_a_contraction_stays_finite_and_inside():
     assert g.face_tree().inside(x).mean() > 0.99
     with pytest.raises(ValueError, match="wc"):
         jaxskel.ContractionParams(wc=-1.0)
+
+
+def test_sdf_parameters_are_checked_and_switch_on_together():
+    p = jaxskel.ContractionParams.with_sdf()
+    assert p.centring and p.sdf_weights and p.sdf_grouping and p.uses_sdf
+    q = jaxskel.ContractionParams.with_sdf(centring=False, grouping=False)
+    assert not q.centring and q.sdf_weights and q.uses_sdf
+    assert not jaxskel.ContractionParams().uses_sdf
+    with pytest.raises(ValueError, match="sdf_bias"):
+        jaxskel.ContractionParams(sdf_bias=0.0)
+    with pytest.raises(ValueError, match="ggt"):
+        jaxskel.ContractionParams(ggt=-0.1)
+
+
+def test_sdf_norm_is_robust_and_neutral_on_uniform_thickness():
+    from jaxskel.contraction import sdf_norm
+
+    np.testing.assert_array_equal(sdf_norm(np.full(10, 0.3)), np.ones(10))
+    x = np.r_[np.linspace(1.0, 2.0, 200), 1e6]  # one ray escaped through a gap
+    y = sdf_norm(x)
+    assert y.min() == 0.0 and y.max() == 1.0
+    assert 0.4 < y[100] < 0.6  # the outlier does not squeeze the rest towards 0
+
+
+def test_sdf_weights_hold_thin_parts():
+    """Eq. 10: with the SDF weights, thin parts (low SDF) move less in the first solves."""
+    f = jaxskel.shapes.thin_limbs()
+    g = jaxskel.load((f.vertices, f.faces))
+    sdf = jaxskel.shape_diameter(g)
+    thin = sdf < np.percentile(sdf, 20)
+    p = jaxskel.ContractionParams(max_iterations=3)
+    plain = np.asarray(jaxskel.contract(g, p, sdf=sdf).normalised)
+    held = np.asarray(jaxskel.contract(g, p.replace(sdf_weights=True), sdf=sdf).normalised)
+    move = np.linalg.norm(plain - g.positions, axis=1)
+    move_held = np.linalg.norm(held - g.positions, axis=1)
+    assert np.isfinite(held).all()
+    assert np.median(move_held[thin]) < np.median(move[thin])

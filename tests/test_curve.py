@@ -172,3 +172,23 @@ def test_centre_in_sections_moves_an_offset_chain_onto_the_axis():
     np.testing.assert_array_equal(out.vertex_node, skel.vertex_node)
     assert g.face_tree().inside(out.nodes).all()
 
+
+
+def test_merge_close_with_limits_keeps_limbs_and_positions():
+    from jaxskel.curve import merge_close
+
+    # A star: junction 0 with three arms of two nodes; arm 1 is short.
+    nodes = np.array([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0, 1, 0], [0, 2, 0],
+                      [0, -1, 0], [0, -2, 0]], float)
+    edges = np.array([[0, 1], [1, 2], [0, 3], [3, 4], [0, 5], [5, 6]])
+    vn = np.arange(7)
+    radii = np.full(7, 0.1)
+    limit = np.full(7, 0.15)
+    out, e, _, _ = merge_close(nodes, edges, vn, radii, limit=limit, keep_limbs=True,
+                               half_edge=True)
+    deg = np.bincount(e.ravel(), minlength=len(out))
+    assert (deg == 1).sum() == 3  # the short arm survives as one edge
+    # Half-edge collapses keep surviving positions: every output node is an input node.
+    assert all(np.isclose(np.linalg.norm(nodes - q, axis=1), 0).any() for q in out)
+    out2, e2, _, _ = merge_close(nodes, edges, vn, radii, limit=np.full(7, 0.25))
+    assert (np.bincount(e2.ravel(), minlength=len(out2)) == 1).sum() == 2

@@ -282,3 +282,151 @@ def test_crossed_cylinders_is_the_seed_table_1_model():
     assert 3000 < len(f.vertices) < 4500  # the seed's model has 3,660 vertices
     assert quality.is_closed_manifold(f.faces) and quality.genus(f.faces, len(f.vertices)) == 0
     assert f.limbs == 4 and len(f.axes) == 2
+
+
+# --- sheet figures ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def sheet_figures():
+    return [shapes.c_shape(), shapes.s_shape()]
+
+
+def test_sheet_figures_are_exported_but_not_in_the_curve_set(all_figures):
+    assert {"c_shape", "s_shape"} <= set(shapes.__all__)
+    assert shapes.__all__ == sorted(shapes.__all__)
+    assert not {"c_shape", "s_shape"} & {fig.name for fig in all_figures}
+    assert all(fig.sheet is None for fig in all_figures)
+
+
+def test_sheet_figures_are_closed_genus_0_manifolds(sheet_figures):
+    for fig in sheet_figures:
+        mesh = _mesh(fig.vertices, fig.faces)
+        assert mesh.is_watertight and mesh.is_winding_consistent, fig.name
+        assert mesh.is_volume and mesh.volume > 0, fig.name
+        assert mesh.body_count == 1 and mesh.euler_number == 2, fig.name
+        edges = np.sort(mesh.edges, axis=1)
+        _, counts = np.unique(edges, axis=0, return_counts=True)
+        assert np.all(counts == 2), fig.name
+        assert quality.is_closed_manifold(fig.faces), fig.name
+        assert quality.genus(fig.faces, len(fig.vertices)) == 0, fig.name
+        assert fig.limbs == 0 and fig.genus == 0, fig.name
+        assert np.all(mesh.area_faces > 0), fig.name
+        assert mesh.face_adjacency_angles.max() < np.radians(120), fig.name
+        assert mesh.face_angles.min() > np.radians(5), fig.name
+        assert 3000 <= len(fig.vertices) <= 8000, fig.name
+
+
+def test_sheet_figure_sizes_and_volume(sheet_figures):
+    c, s = sheet_figures
+    r, t, length = 0.6, 0.12, 1.6
+    for fig in sheet_figures:
+        lo, hi = fig.vertices.min(axis=0), fig.vertices.max(axis=0)
+        np.testing.assert_allclose([lo[2], hi[2]], [-length / 2, length / 2], atol=0.01)
+    # The C's back wall reaches x = -(r + t); the S is 4 r + 2 t tall, its tips at x = +-r.
+    assert abs(c.vertices[:, 0].min() + r + t) < 0.01
+    np.testing.assert_allclose(np.ptp(s.vertices[:, 1]), 4 * r + 2 * t, atol=0.01)
+    # Volume: stroke area (arc length * 2t + the two half-disc tips) times the length, less a
+    # little for the rounded rims (at most 1.5% here).
+    for fig, arc_length in ((c, 1.5 * np.pi * r), (s, 3.0 * np.pi * r)):
+        stroke = (2.0 * t * arc_length + np.pi * t * t) * length
+        volume = _mesh(fig.vertices, fig.faces).volume
+        assert 0.97 * stroke < volume < stroke, fig.name
+
+
+def test_sheet_figures_are_deterministic():
+    for build in (shapes.c_shape, shapes.s_shape):
+        a, b = build(), build()
+        np.testing.assert_array_equal(a.vertices, b.vertices)
+        np.testing.assert_array_equal(a.faces, b.faces)
+        for x, y in zip(a.axes + a.sheet, b.axes + b.sheet, strict=True):
+            np.testing.assert_array_equal(x, y)
+
+
+def _mid_section(fig, half_height=0.04):
+    """The vertices near z = 0, (k, 3): a ring around the cross-section."""
+    ring = fig.vertices[np.abs(fig.vertices[:, 2]) < half_height]
+    assert len(ring) > 100, fig.name
+    return ring
+
+
+def test_sheet_cross_sections_are_not_convex(sheet_figures):
+    c, s = sheet_figures
+    # The C: the centroid of its mid-height section lies in the hollow, outside the solid.
+    ring = _mid_section(c)
+    centroid = ring.mean(axis=0)
+    assert not quality.inside(c.vertices, c.faces, centroid[None])[0]
+    assert centroid[0] < -0.05  # shifted towards the closed back of the C (measured -0.10)
+    # The S is point-symmetric, so its centroid is the join point on the medial curve, inside;
+    # the centroid of each half of the section lies in that half's hollow.
+    ring = _mid_section(s)
+    halves = np.array([ring[ring[:, 1] > 0].mean(axis=0), ring[ring[:, 1] < 0].mean(axis=0)])
+    np.testing.assert_allclose(ring.mean(axis=0), 0.0, atol=0.02)
+    assert not np.any(quality.inside(s.vertices, s.faces, halves))
+    for fig, ring in ((c, _mid_section(c)), (s, _mid_section(s))):
+        # Chords between section points leave the solid: sample the midpoints of random pairs.
+        rng = np.random.default_rng(0)
+        i, j = rng.integers(0, len(ring), (2, 200))
+        chords = 0.5 * (ring[i] + ring[j])
+        assert np.mean(quality.inside(fig.vertices, fig.faces, chords)) < 0.8, fig.name
+
+
+def test_sheet_figures_medial_curve_and_sheet(sheet_figures):
+    t, h = 0.12, 0.8
+    for fig in sheet_figures:
+        (axis,) = fig.axes
+        (radii,) = fig.axis_radii
+        np.testing.assert_array_equal(axis[:, 2], 0.0)
+        np.testing.assert_array_equal(radii, t)
+        assert np.linalg.norm(np.diff(axis, axis=0), axis=1).max() <= shapes.AXIS_SPACING + 1e-12
+        assert np.all(quality.inside(fig.vertices, fig.faces, axis)), fig.name
+        # The surface is exactly one half-thickness from the medial curve (and its tips).
+        ratio = cKDTree(fig.vertices).query(axis)[0] / radii
+        assert ratio.min() > 0.97 and abs(np.median(ratio) - 1.0) < 0.03, fig.name
+
+        sheet_vertices, sheet_faces, sheet_radii = fig.sheet
+        assert sheet_faces.min() == 0 and sheet_faces.max() == len(sheet_vertices) - 1
+        np.testing.assert_array_equal(sheet_radii, t)
+        np.testing.assert_allclose(
+            [sheet_vertices[:, 2].min(), sheet_vertices[:, 2].max()], [-(h - t), h - t]
+        )
+        sheet = _mesh(sheet_vertices, sheet_faces)
+        assert sheet.euler_number == 1 and sheet.body_count == 1  # a disc
+        samples = sheet_vertices[::7]
+        assert np.all(quality.inside(fig.vertices, fig.faces, samples)), fig.name
+        ratio = cKDTree(fig.vertices).query(samples)[0] / sheet_radii[::7]
+        assert ratio.min() > 0.97 and abs(np.median(ratio) - 1.0) < 0.03, fig.name
+    # The S's medial curve runs through the join at the origin with tangent +x: the S is
+    # point-symmetric about it, so the steps into and out of the join are the same vector.
+    (axis,) = sheet_figures[1].axes
+    k = int(np.argmin(np.linalg.norm(axis, axis=1)))
+    np.testing.assert_allclose(axis[k], 0.0, atol=1e-12)
+    step_in, step_out = axis[k] - axis[k - 1], axis[k + 1] - axis[k]
+    np.testing.assert_allclose(step_in, step_out, atol=1e-12)
+    assert step_in[0] > 0 and abs(step_in[1]) < 0.05 * step_in[0]
+
+
+def test_sheet_figure_input_errors():
+    with pytest.raises(InputError, match="c_shape"):
+        shapes.c_shape(sweep=340.0)  # the tips would merge
+    with pytest.raises(InputError, match="c_shape"):
+        shapes.c_shape(half_thickness=0.4)
+    with pytest.raises(InputError, match="c_shape"):
+        shapes.c_shape(length=0.3)
+    with pytest.raises(InputError, match="resolution"):
+        shapes.c_shape(resolution=10)  # wall thinner than two cells
+    with pytest.raises(InputError, match="s_shape"):
+        shapes.s_shape(sweep=60.0)
+    with pytest.raises(InputError, match="s_shape"):
+        shapes.s_shape(sweep=300.0)  # each tip would touch the other arc
+
+
+def test_figure_sheet_must_be_a_mesh_with_radii():
+    fig = shapes.c_shape()
+    with pytest.raises(InputError, match="sheet"):
+        shapes.Figure(
+            fig.name, fig.vertices, fig.faces, 0, 0, fig.axes, fig.axis_radii,
+            sheet=(fig.sheet[0], fig.sheet[1], fig.sheet[2][:-1]),
+        )
+    with pytest.raises(ValueError):
+        fig.sheet[0][0, 0] = 1.0
