@@ -35,6 +35,7 @@ from jaxskel import quality  # noqa: E402
 P = jaxskel.ContractionParams
 MODES = {
     "plain": P(),
+    "visible": P(),  # plain, with the reliable re-mapping that the SDF modes get by default
     "centre": P.with_sdf(weights=False, grouping=False),
     "weights": P.with_sdf(centring=False, grouping=False),
     "grouping": P.with_sdf(centring=False, weights=False),
@@ -50,11 +51,11 @@ def cases(max_vertices: int):
     return out + closed_meshes(max_vertices)
 
 
-def run(vertices, faces, params) -> dict:
+def run(vertices, faces, params, reliable=None) -> dict:
     t = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        s = jaxskel.skeletonize((vertices, faces), params)
+        s = jaxskel.skeletonize((vertices, faces), params, reliable=reliable)
     seconds = time.perf_counter() - t
     row = quality.summarize(vertices, faces, s.nodes, s.edges)
     row.update(
@@ -86,7 +87,7 @@ def main(argv=None) -> int:
     rows = []
     for label, v, f, genus, limbs in todo:
         for mode in modes:
-            r = run(v, f, MODES[mode])
+            r = run(v, f, MODES[mode], True if mode == "visible" else None)
             r.update(mesh=label, mode=mode, genus=genus, limbs=limbs, n=len(v))
             rows.append(r)
             print(f"| {label} | {mode} | {r['leaves']} ({'' if limbs is None else limbs}) | "
@@ -110,7 +111,7 @@ def main(argv=None) -> int:
         print()
         by = {(r["mesh"], r["mode"]): r for r in rows}
         for mode in modes:
-            if mode == "plain":
+            if mode in ("plain", "visible"):
                 continue
             meshes = sorted({r["mesh"] for r in rows})
             worse_rel = [m for m in meshes if by[m, mode]["reliability"] <
@@ -120,8 +121,10 @@ def main(argv=None) -> int:
                             by[m, "plain"]["leaves"] == by[m, "plain"]["limbs"]]
             worse_topo = [m for m in meshes if by[m, mode]["cycle_rank"] != by[m, mode]["genus"]
                           and by[m, "plain"]["cycle_rank"] == by[m, "plain"]["genus"]]
+            below_visible = [m for m in meshes if "visible" in modes and
+                             by[m, mode]["reliability"] < by[m, "visible"]["reliability"] - 1e-9]
             print(f"- {mode}: reliability below plain on {len(worse_rel)}/{len(meshes)} "
-                  f"{worse_rel}; limbs lost where plain had them {worse_leaves}; topology lost "
+                  f"{worse_rel}; below plain re-mapped on {below_visible}; limbs lost where plain had them {worse_leaves}; topology lost "
                   f"{worse_topo}")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1, default=float))

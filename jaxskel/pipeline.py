@@ -28,6 +28,7 @@ from .sdf import graph_sdf
 from .sheet import absorbed_nodes, sheet_complex, sheet_nodes, sheet_vertices
 from .simplify import collapse, refine_embedding
 from .skeleton import Skeleton
+from .visibility import visible_nodes
 
 
 @dataclass
@@ -226,7 +227,7 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray, *, sdf=N
 def skeletonize(source, params: ContractionParams | None = None, *, segments: bool = False,
                 quiet: bool = True, bridge: bool = True,
                 max_vertices: int | None = C.SKELETON_MAX_VERTICES, points="auto",
-                k: int | None = None, reliability: bool | None = None) -> Skeleton:
+                k: int | None = None, reliable: bool | None = None) -> Skeleton:
     """Extract the curve skeleton of a triangle mesh.
 
     Parameters
@@ -249,10 +250,11 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
         the mesh path and everything else the point path.
     k : int, optional
         Neighbours per point on the point path.
-    reliability : bool, optional
-        Measure the skeleton's reliability on closed meshes (seed §3.3.1, see
-        :func:`jaxskel.quality.reliability`) into ``diagnostics["reliability"]``; by default
-        when an SDF extension is on.
+    reliable : bool, optional
+        On closed meshes, re-map every vertex that does not see its node along a segment inside
+        the mesh to the nearest node it sees (:func:`jaxskel.visibility.visible_nodes`; seed
+        §3.3.1), and report ``diagnostics["reliability_before"]`` and ``["reliability"]``. By
+        default on when an SDF extension is on.
 
     Returns
     -------
@@ -314,15 +316,16 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
                                 inside=graph.face_tree().inside
                                 if graph.report.get("closed") else None)
         timings["segments"] = time.perf_counter() - t
-    if (p.uses_sdf if reliability is None else reliability) and graph.report.get("closed"):
-        from .quality import reliability as _reliability
-
+    if (p.uses_sdf if reliable is None else reliable) and graph.report.get("closed"):
         t = time.perf_counter()
-        info["reliability"] = _reliability(graph.vertices, graph.faces, graph.input_vertices,
-                                           skel.nodes[skel.vertex_node])
-        timings["reliability"] = time.perf_counter() - t
-        say(f"reliability: {info['reliability']:.4f} of the vertices see their node along a "
-            "segment inside the mesh")
+        vertex_node, seen = visible_nodes(graph.face_tree(), graph.input_vertices, skel.nodes,
+                                          skel.vertex_node)
+        skel = Skeleton.from_graph(skel.nodes, skel.edges, vertex_node, graph.input_vertices,
+                                   faces=skel.faces, root=skel.root)
+        info.update(seen)
+        timings["reliable"] = time.perf_counter() - t
+        say(f"reliability: {seen['reliability_before']:.4f} of the vertices saw their node, "
+            f"{seen['reliability']:.4f} after re-mapping {seen['remapped']}")
     if len(skel.faces):
         say(f"sheets: {len(skel.faces)} triangles over {info.get('sheet_nodes', 0)} nodes")
     timings["total"] = time.perf_counter() - t0

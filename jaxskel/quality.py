@@ -38,6 +38,7 @@ __all__ = [
     "leaf_count",
     "median_centredness",
     "ray_mesh_distance",
+    "segments_inside",
     "reliability",
     "sample_edges",
     "summarize",
@@ -718,7 +719,14 @@ def reliability(vertices, faces, surface_points, targets) -> float:
         )
     if len(s) == 0:
         raise InputError("`reliability(surface_points=...)` is empty; there is nothing to test.")
-    tree = FaceTree(v, f)
+    return float(np.mean(segments_inside(FaceTree(v, f), s, t)))
+
+
+def segments_inside(tree: FaceTree, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """(m,) bool: whether each straight segment ``starts[i] → ends[i]`` (m, 3) stays inside the
+    mesh of ``tree``, by the rule of :func:`reliability` (one batched ray walk, then winding
+    numbers at the midpoints of the segments that cross nothing)."""
+    s, t = np.asarray(starts, np.float64), np.asarray(ends, np.float64)
     d = t - s
     length = np.linalg.norm(d, axis=1)
     nudge = _SEGMENT_NUDGE_RELATIVE * max(tree.diagonal, _TINY)
@@ -736,7 +744,7 @@ def reliability(vertices, faces, surface_points, targets) -> float:
         # not a reliable judge: at a vertex a grazing segment can be inside for one incident
         # face and outside for another.)
         good[idx] = np.abs(tree.winding(0.5 * (s[idx] + t[idx]), _WINDING_BETA)) > 0.5
-    return float(np.mean(good))
+    return good
 
 
 # --- figures with known axes -----------------------------------------------------------------
