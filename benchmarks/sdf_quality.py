@@ -124,8 +124,8 @@ def main(argv=None) -> int:
             below_visible = [m for m in meshes if "visible" in modes and
                              by[m, mode]["reliability"] < by[m, "visible"]["reliability"] - 1e-9]
             print(f"- {mode}: reliability below plain on {len(worse_rel)}/{len(meshes)} "
-                  f"{worse_rel}; below plain re-mapped on {below_visible}; limbs lost where plain had them {worse_leaves}; topology lost "
-                  f"{worse_topo}")
+                  f"{worse_rel}; below plain re-mapped on {below_visible}; limbs lost where "
+                  f"plain had them {worse_leaves}; topology lost {worse_topo}")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1, default=float))
     return 0

@@ -1,4 +1,5 @@
-"""Command line: ``jaxskel skeletonize IN -o OUT.json`` and ``jaxskel demo``.
+"""Command line: ``jaxskel skeletonize IN -o OUT.json``, ``jaxskel rig IN -o OUT.glb`` and
+``jaxskel demo``.
 
 Progress goes to stderr (``-q`` silences it); results go to the files named.
 """
@@ -48,6 +49,17 @@ def _parser() -> argparse.ArgumentParser:
                      help="local grouping distance from the SDF in simplification")
     sk.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
 
+    rg = sub.add_parser("rig", help="bind a mesh to its skeleton: joints, hierarchy, skin weights")
+    rg.add_argument("input", help="mesh or point cloud")
+    rg.add_argument("-o", "--output", required=True,
+                    help="rig to write: .glb (skinned glTF 2.0), .npz, or .dmat (with .tgf)")
+    rg.add_argument("--influences", type=int, default=4, help="joints per vertex (default 4)")
+    rg.add_argument("--smooth", action="store_true",
+                    help="heat-diffused weights instead of inverse geodesic distance")
+    rg.add_argument("--skeleton", help="a skeleton JSON of this mesh (default: extract one)")
+    rg.add_argument("--preview", help="also write a PNG of the mesh coloured by dominant joint")
+    rg.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+
     demo = sub.add_parser("demo", help="skeletonize the bundled example figure")
     demo.add_argument("-o", "--output-dir", default="jaxskel_demo",
                       help="folder for demo.json, demo.obj and demo.png")
@@ -72,6 +84,26 @@ def _write(skel, vertices, faces, json_path, obj_path, png_path) -> None:
     print("wrote " + ", ".join(written))
 
 
+def _rig(args) -> int:
+    import numpy as np
+
+    import jaxskel
+    from jaxskel.preview import palette, save_preview
+
+    skel = jaxskel.Skeleton.load(args.skeleton) if args.skeleton else None
+    rig = jaxskel.rig(args.input, skel, args.influences, smooth=args.smooth, quiet=args.quiet)
+    path = rig.save(args.output)
+    written = [str(path)]
+    if args.preview:
+        bones = np.stack([np.flatnonzero(rig.parents >= 0), rig.parents[rig.parents >= 0]], 1)
+        save_preview(args.preview, rig.vertices, rig.faces, rig.joints, bones,
+                     vertex_colors=palette(len(rig.joints))[rig.dominant],
+                     title=f"{len(rig.joints)} joints, {rig.joint_index.shape[1]} influences")
+        written.append(str(args.preview))
+    print("wrote " + ", ".join(written))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     import jaxskel
@@ -88,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{fig.name}: {len(skel.leaves)} leaves (expected {fig.limbs}), cycle rank "
                   f"{skel.cycle_rank} (expected {fig.genus}), {skel.timings['total']:.2f} s")
             return 0
+        if args.command == "rig":
+            return _rig(args)
         from jaxskel.constants import SKELETON_MAX_VERTICES
 
         cap = SKELETON_MAX_VERTICES if args.max_vertices is None else args.max_vertices

@@ -94,3 +94,21 @@ def test_skeletonize_with_sdf_flags(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "shape diameter" in err and "sheets:" in err and "reliability" in err
     assert (tmp_path / "c.png").stat().st_size > 0
+
+
+def test_rig_writes_a_glb_and_a_preview(tmp_path, capsys):
+    from jaxskel import shapes
+    from jaxskel.gltf import read_glb
+
+    f = shapes.y_shape()
+    src = tmp_path / "y.off"
+    trimesh.Trimesh(f.vertices, f.faces, process=False).export(src)
+    out = tmp_path / "y.glb"
+    assert main(["rig", str(src), "-o", str(out), "--influences", "2", "--preview",
+                 str(tmp_path / "y.png"), "-q"]) == 0
+    d = read_glb(out)
+    assert len(d["vertices"]) == len(f.vertices) and (d["parents"] >= -1).all()
+    w = d["weight"]
+    assert ((w > 0).sum(axis=1) <= 2).all() and np.allclose(w.sum(axis=1), 1, atol=1e-6)
+    assert (tmp_path / "y.png").stat().st_size > 0
+    assert "wrote" in capsys.readouterr().out
