@@ -6,9 +6,16 @@ one vectorised test of many (query, node) pairs of one level, so there is no Pyt
 query or per face, and no batch holds more than ``_MAX_PAIRS`` pairs. Used by the quality
 figures, by the pipeline's containment step and by anything else that asks "is this point
 inside?" or "where does this ray leave the shape?".
+
+Ray walks (:meth:`FaceTree.first_hit`) use a finer hierarchy over the same face order, test
+all children of a node at once from one gather of their boxes laid out side by side, and split
+the rays over the CPU's cores in threads (NumPy releases the GIL in its loops and gathers).
 """
 
 from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -21,6 +28,15 @@ _BRANCH = 8
 # Most (query, node) or (query, face) pairs materialised at once: a few tens of MB of
 # temporaries whatever the number of queries, small enough to stay in cache.
 _MAX_PAIRS = 1 << 17
+# The hierarchy of first_hit: faces per leaf, children per node, most (ray, node) pairs per
+# batch. An SDF ray meets about three nodes per level whatever the fan-out, so each level costs
+# about 3 × fan-out tests. Measured on the 753k SDF rays of a 25k-vertex quadruped, facing mode,
+# one thread, CPU seconds (leaf/fan-out): 4/4 3.1, 2/4 3.1, 8/4 3.5, 4/2 3.6, 2/2 3.5, 4/8 3.7,
+# 8/8 4.1; with 2**15 or 2**17 pairs per batch 3.2 and 3.1.
+_RAY_LEAF = 4
+_RAY_BRANCH = 4
+_RAY_PAIRS = 1 << 16
+_RAY_BRANCH_BITS = _RAY_BRANCH.bit_length() - 1   # both sizes must be powers of two
 # Möller–Trumbore: a ray is parallel to a triangle when |det| is below this fraction of
 # |e1|·|e2| (the determinant is an area times the cosine of the ray's angle to the plane).
 _PARALLEL_RELATIVE = 1e-12
@@ -34,6 +50,15 @@ _BOX_INFLATE_RELATIVE = 1e-9
 # node radius. On a sphere, a torus and fertility.off the error in w stays below 0.04, far from
 # the 0.5 threshold of `inside`.
 _WINDING_BETA = 2.0
+# Slack of the normal-cone test of first_hit's facing mode, in cosine: a node at the edge of
+# its cone is walked.
+_CONE_MARGIN = 1e-9
+# Threads for first_hit (one per core, at most 8: each holds ~10 MB of batch temporaries), and
+# the fewest rays worth a thread of their own. Measured on 637k SDF rays of a 21k-vertex mesh
+# with both cores of a 2-core machine free: 1.65× over one thread.
+_CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+_WORKERS = max(1, min(8, _CORES or 1))
+_RAYS_PER_WORKER = 4096
 # Guard for divisions by lengths and areas.
 _TINY = 1e-300
 
@@ -106,13 +131,20 @@ class FaceTree:
     for the winding number: the sum of area-weighted normals and their first moment about the
     centroid. Arrays are stored per coordinate, shape (3, n), so that every query
     step is a few contiguous gathers and element-wise operations.
+
+    :meth:`first_hit` walks a second, finer hierarchy over the same order (``_RAY_LEAF`` faces
+    per leaf, ``_RAY_BRANCH`` children per node), holding only boxes and, in its facing mode,
+    normal cones; it is built on the first ray query.
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
         self.diagonal = _diagonal(vertices)
         tri = vertices[faces]
         centroid = tri.mean(axis=1)
-        order = _median_split_order(centroid, _LEAF_SIZE)
+        # Split down to first_hit's leaves: every node of either hierarchy is then an aligned
+        # range of this order, and each range of _LEAF_SIZE holds the faces it would hold if
+        # the splits stopped there.
+        order = _median_split_order(centroid, min(_LEAF_SIZE, _RAY_LEAF))
         tri = tri[order]
         centroid = centroid[order]
         n_faces = len(faces)
@@ -125,6 +157,9 @@ class FaceTree:
         self.e2 = self.c - self.a
         area_normal = 0.5 * np.stack(_cross(self.e1, self.e2))
         area = np.sqrt(_dot(area_normal, area_normal))
+        # Unit normals of e1 × e2 (zero on degenerate faces), for first_hit's facing mode.
+        self.unit_normal = area_normal / np.maximum(area, _TINY)
+        self._ray_blocks = {}
 
         inflate = _BOX_INFLATE_RELATIVE * max(self.diagonal, _TINY)
         corner_lo = np.minimum(np.minimum(self.a, self.b), self.c)
@@ -253,55 +288,199 @@ class FaceTree:
         return out / (4.0 * np.pi)
 
     def first_hit(
-        self, origins: np.ndarray, directions: np.ndarray, t_max: np.ndarray
+        self, origins: np.ndarray, directions: np.ndarray, t_max: np.ndarray,
+        facing: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """First hit ``t`` in (0, t_max] of rays ``o + t·d`` (unit d) and its face, else inf, -1."""
-        o = np.ascontiguousarray(origins.T)
-        d = np.ascontiguousarray(directions.T)
-        inv = 1.0 / np.where(np.abs(d) < _TINY, _TINY, d)
+        """First hit ``t`` in (0, t_max] of rays ``o + t·d`` (unit d) and its face, else inf, -1.
+
+        Parameters
+        ----------
+        origins, directions : (m, 3)
+        t_max : (m,)
+        facing : (F,) ±1 per face (input order), optional
+            Count only the faces whose normal ``facing · (e1 × e2)`` has a positive component
+            along the ray (for outward ``facing``: where a ray from inside leaves the model);
+            the rays pass through the others. The walk then also skips every node whose faces
+            all point away from the ray, from a cone around their normals.
+
+        Returns
+        -------
+        t : (m,) float64
+            Distance along the ray in the coordinates' units (d is unit); inf where no face
+            counts.
+        face : (m,) int64
+            Index of the face hit (input order), -1 where none.
+
+        Notes
+        -----
+        The rays are split into one contiguous range per core (``_WORKERS``), walked in threads.
+        """
+        o = np.ascontiguousarray(np.asarray(origins, dtype=np.float64).T)
+        d = np.ascontiguousarray(np.asarray(directions, dtype=np.float64).T)
         best = np.array(t_max, dtype=np.float64, copy=True)
         face = np.full(len(best), -1, dtype=np.int64)
+        if len(best) == 0 or self.a.shape[1] == 0:
+            return np.full(len(best), np.inf), face
+        inv = 1.0 / np.where(np.abs(d) < _TINY, _TINY, d)
+        length = np.sqrt(_dot(d, d))
+        nodes, faces = self._blocks(facing)
+        front = facing is not None
+        n = len(best)
+        workers = int(min(_WORKERS, max(1, n // _RAYS_PER_WORKER)))
+        cuts = np.linspace(0, n, workers + 1).round().astype(np.int64)
 
-        def keep_node(level, q, node):
-            lo, hi = self.levels[level][0], self.levels[level][1]
-            # Slab test; `best` already holds t_max or a closer hit (the walk is depth first,
-            # so earlier leaves have tightened it for many rays).
-            near = np.zeros(len(q))
-            far = best[q]
-            for k in range(3):
-                ok, ik = o[k][q], inv[k][q]
-                t1 = (lo[k][node] - ok) * ik
-                t2 = (hi[k][node] - ok) * ik
-                np.maximum(near, np.minimum(t1, t2), out=near)
-                np.minimum(far, np.maximum(t1, t2), out=far)
-            return near <= far
+        def walk(lo_hi):
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                _walk_rays(nodes, faces, front, o, d, inv, length, best, face, *lo_hi)
 
-        def visit_faces(q, f):
-            oq = tuple(o[k][q] for k in range(3))
-            dq = tuple(d[k][q] for k in range(3))
-            e1 = tuple(self.e1[k][f] for k in range(3))
-            e2 = tuple(self.e2[k][f] for k in range(3))
-            tvec = tuple(oq[k] - self.a[k][f] for k in range(3))
-            t = _moller_trumbore(tvec, dq, e1, e2)
-            hit = (t > 0.0) & (t <= best[q])
-            if not np.any(hit):
-                return
-            qh, th, fh = q[hit], t[hit], f[hit]
-            # Closest hit per ray within this batch, then against earlier batches.
-            order = np.lexsort((th, qh))
-            qh, th, fh = qh[order], th[order], fh[order]
-            first = np.ones(len(qh), dtype=bool)
-            first[1:] = qh[1:] != qh[:-1]
-            qh, th, fh = qh[first], th[first], fh[first]
-            closer = th < best[qh]
-            best[qh[closer]] = th[closer]
-            face[qh[closer]] = fh[closer]
-
-        self.traverse(len(best), keep_node, visit_faces)
+        ranges = list(zip(cuts[:-1], cuts[1:], strict=True))
+        if workers == 1:
+            walk(ranges[0])
+        else:
+            with ThreadPoolExecutor(workers) as pool:
+                list(pool.map(walk, ranges))
         hit = face >= 0
         best[~hit] = np.inf
         face[hit] = self.order[face[hit]]
         return best, face
+
+    def _blocks(self, facing):
+        """The data of :meth:`first_hit`'s walk, one column per parent node: the rows of its
+        children, so that one gather along axis 1 fetches all children of many nodes.
+
+        Nodes of level ``k`` cover ``_RAY_LEAF * _RAY_BRANCH**k`` consecutive faces. Per level
+        ``(rows · _RAY_BRANCH, parents)``: the box's low and high corners (6 rows), and in the
+        facing mode the axis of a cone around the faces' unit normals (3) and the least
+        ``axis · d`` at which some face can face along ``d`` (1). Per leaf ``(10 · _RAY_LEAF,
+        leaves)``: corner ``a``, ``e1``, ``e2`` (swapped on faces with ``facing < 0``, so that
+        facing along the ray is ``det < 0`` for all) and ``|e1|·|e2|``. Padding is NaN, which
+        fails every test.
+        """
+        if facing is not None:
+            facing = np.asarray(facing, dtype=np.float64)
+        cached = self._ray_blocks.get(None if facing is None else "facing")
+        if cached is not None and (facing is None or np.array_equal(cached[0], facing)):
+            return cached[1]
+        n_faces = self.a.shape[1]
+        e1, e2 = self.e1, self.e2
+        if facing is not None:
+            flip = facing[self.order] < 0
+            normal = np.where(flip, -self.unit_normal, self.unit_normal)
+            e1, e2 = np.where(flip, e2, e1), np.where(flip, e1, e2)
+        inflate = _BOX_INFLATE_RELATIVE * max(self.diagonal, _TINY)
+        corner_lo = np.minimum(np.minimum(self.a, self.b), self.c)
+        corner_hi = np.maximum(np.maximum(self.a, self.b), self.c)
+        nodes = []
+        span = _RAY_LEAF
+        while True:
+            starts = np.arange(0, n_faces, span)
+            rows = [np.minimum.reduceat(corner_lo, starts, axis=1) - inflate,
+                    np.maximum.reduceat(corner_hi, starts, axis=1) + inflate]
+            if facing is not None:
+                axis = np.add.reduceat(normal, starts, axis=1)
+                axis /= np.maximum(np.sqrt(_dot(axis, axis)), _TINY)
+                node = np.arange(n_faces) // span
+                cos = np.minimum.reduceat(_dot(axis[:, node], normal), starts)
+                # Every normal lies within arccos(cos) of the axis, so a ray more than 90° beyond
+                # that from the axis meets them all from behind. Cones of 90° or more keep all.
+                limit = np.where(cos > 0.0, -np.sqrt(np.maximum(1.0 - cos * cos, 0.0)), -2.0)
+                rows += [axis, (limit - _CONE_MARGIN)[None]]
+            nodes.append(_by_parent(np.concatenate(rows), _RAY_BRANCH))
+            if len(starts) <= _RAY_BRANCH:
+                break
+            span *= _RAY_BRANCH
+        scale = np.sqrt(_dot(e1, e1) * _dot(e2, e2))
+        faces = _by_parent(np.concatenate([self.a, e1, e2, scale[None]]), _RAY_LEAF)
+        # One set per mode is kept: an SDF casts its later passes with the same facing.
+        self._ray_blocks[None if facing is None else "facing"] = (
+            None if facing is None else facing.copy(), (nodes, faces))
+        return nodes, faces
+
+
+def _walk_rays(nodes, faces, front, o, d, inv, length, best, face, start, stop):
+    """first_hit for rays ``start:stop``: depth first over batches of (ray, node) pairs, each
+    batch testing all children of its nodes; updates ``best`` and ``face`` in place. Arrays of a
+    batch are (children, pairs), so that every loop runs along the pairs."""
+    top = len(nodes) - 1
+    per = max(1, _RAY_PAIRS // _RAY_BRANCH)
+    per_leaf = max(1, _RAY_PAIRS // _RAY_LEAF)
+    stack = [(top, np.arange(s, min(stop, s + per))) for s in range(start, stop, per)][::-1]
+    stack = [(level, q, np.zeros(len(q), np.int64)) for level, q in stack]
+    while stack:
+        level, q, parent = stack.pop()
+        # mode="wrap" only skips the bounds check: the indices are always in range.
+        box = np.take(nodes[level], parent, axis=1, mode="wrap")
+        box = box.reshape(-1, _RAY_BRANCH, len(q))          # (rows, children, pairs)
+        # Slab test; `best` already holds t_max or a closer hit (the walk is depth first,
+        # so earlier leaves have tightened it for many rays).
+        for k in range(3):
+            ok, ik = o[k][q], inv[k][q]
+            t1 = np.subtract(box[k], ok)
+            t1 *= ik
+            t2 = np.subtract(box[3 + k], ok)
+            t2 *= ik
+            enter = np.minimum(t1, t2)
+            leave = np.maximum(t1, t2, out=t1)
+            if k == 0:
+                near = np.maximum(enter, 0.0, out=enter)
+                far = np.minimum(leave, best[q], out=leave)
+            else:
+                np.maximum(near, enter, out=near)
+                np.minimum(far, leave, out=far)
+        keep = near <= far
+        if front:
+            keep &= _dot(tuple(box[6:9]), tuple(d[k][q] for k in range(3))) >= box[9]
+        # Surviving (pair, child) in pair order, so that each batch keeps its rays sorted.
+        at = np.flatnonzero(keep.T.ravel())
+        if len(at) == 0:
+            continue
+        pair = at >> _RAY_BRANCH_BITS
+        q, child = q[pair], parent[pair] * _RAY_BRANCH + (at & (_RAY_BRANCH - 1))
+        if level > 0:
+            stack.extend((level - 1, q[s : s + per], child[s : s + per])
+                         for s in range(0, len(q), per)[::-1])
+            continue
+        for s in range(0, len(q), per_leaf):
+            _hit_leaves(faces, front, o, d, length, best, face, q[s : s + per_leaf],
+                        child[s : s + per_leaf])
+
+
+def _hit_leaves(faces, front, o, d, length, best, face, q, leaf):
+    """Test rays ``q`` (non-decreasing) against every face of their ``leaf``; keep each ray's
+    closest hit in ``best`` and ``face``."""
+    fb = np.take(faces, leaf, axis=1, mode="wrap").reshape(10, _RAY_LEAF, len(q))
+    dq = tuple(d[k][q] for k in range(3))
+    tvec = tuple(o[k][q] - fb[k] for k in range(3))
+    t = _moller_trumbore(tvec, dq, tuple(fb[3:6]), tuple(fb[6:9]), fb[9] * length[q], front)
+    t = np.where((t > 0.0) & (t <= best[q]), t, np.inf)
+    j = np.argmin(t, axis=0)
+    t = t[j, np.arange(len(q))]
+    hit = np.flatnonzero(t < np.inf)
+    if len(hit) == 0:
+        return
+    # Closest hit per ray within this batch (its rays come in runs), then against earlier
+    # batches.
+    qh, th = q[hit], t[hit]
+    start = np.flatnonzero(np.r_[True, qh[1:] != qh[:-1]])
+    low = np.minimum.reduceat(th, start)
+    run = np.repeat(np.arange(len(start)), np.diff(np.r_[start, len(qh)]))
+    at = np.flatnonzero(th == low[run])
+    at = at[np.r_[True, run[at][1:] != run[at][:-1]]]
+    qh, th, fh = qh[at], th[at], leaf[hit[at]] * _RAY_LEAF + j[hit[at]]
+    closer = th < best[qh]
+    best[qh[closer]] = th[closer]
+    face[qh[closer]] = fh[closer]
+
+
+def _by_parent(x: np.ndarray, group: int) -> np.ndarray:
+    """(rows, n) per-node values as ``(rows · group, ceil(n / group))``: column ``j`` holds the
+    rows of nodes ``j·group .. j·group + group - 1`` (the children of parent ``j``), NaN-padded."""
+    rows, n = x.shape
+    parents = -(-n // group)
+    out = np.full((rows, parents * group), np.nan)
+    out[:, :n] = x
+    return np.ascontiguousarray(out.reshape(rows, parents, group).transpose(0, 2, 1)).reshape(
+        rows * group, parents)
 
 
 def _solid_angle(a, b, c) -> np.ndarray:
@@ -319,15 +498,16 @@ def _solid_angle(a, b, c) -> np.ndarray:
     return 2.0 * np.arctan2(det, den)
 
 
-def _moller_trumbore(tvec, d, e1, e2) -> np.ndarray:
+def _moller_trumbore(tvec, d, e1, e2, scale, front: bool = False) -> np.ndarray:
     """Ray parameter of the hits of rays ``o + t·d`` with triangles, NaN where they miss.
 
-    ``tvec = o - v0``; all inputs are (3, n) per-coordinate tuples (Möller & Trumbore 1997).
+    ``tvec = o - v0``; inputs are per-coordinate tuples of arrays that broadcast together;
+    ``scale = |e1|·|e2|·|d|`` (Möller & Trumbore 1997). With ``front``, only triangles met
+    with ``det < 0`` (``d`` against ``e1 × e2``) count.
     """
     pvec = _cross(d, e2)
     det = _dot(e1, pvec)
-    scale = np.sqrt(_dot(e1, e1) * _dot(e2, e2) * _dot(d, d))
-    ok = np.abs(det) > _PARALLEL_RELATIVE * scale
+    ok = (-det if front else np.abs(det)) > _PARALLEL_RELATIVE * scale
     inv_det = 1.0 / np.where(ok, det, 1.0)
     u = _dot(tvec, pvec) * inv_det
     qvec = _cross(tvec, e1)

@@ -407,7 +407,9 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
         length = np.linalg.norm(nrm, axis=1)
         if np.any(length == 0):
             raise InputError("jaxskel.load: some normals are zero; pass unit normals or none.")
-        nrm = nrm / length[:, None]
+        # Given normals keep their directions but are oriented like PCA's: scanners and other
+        # tools often ship unoriented normals, and consistent ones come through unchanged.
+        nrm = _orient(pos, nrm / length[:, None], idx)
         report_normals = "input"
     # Seed: keep the neighbours whose normal is within 90° of the neighbourhood's mean normal.
     mean = nrm + nrm[idx].sum(axis=1)

@@ -56,10 +56,9 @@ def _plain(value):
     return str(value)
 
 
-def _compact(nodes, edges, vertex_node):
-    """Keep the nodes that still have vertices, and the edges between them; returns
-    (nodes, edges, vertex_node, kept (K,) bool)."""
-    used = np.bincount(vertex_node, minlength=len(nodes)) > 0
+def _compact(nodes, edges, vertex_node, used):
+    """Keep the nodes marked ``used`` (K,), and the edges between them; returns
+    (nodes, edges, vertex_node, used)."""
     new = np.cumsum(used) - 1
     e = np.asarray(edges, np.int64).reshape(-1, 2)
     e = e[used[e].all(axis=1)]
@@ -79,14 +78,17 @@ def _sheet_split(graph: MeshGraph, contracted: np.ndarray):
     return interior, sheet_face
 
 
-def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, sdf, ggt, gmt, info):
+def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, ggt, gmt, info):
     """Refinement, grouping, merging, pruning, centring and containment of the surgery's graph,
-    over the input vertices that are not ``excluded``."""
+    over the input vertices that are not ``excluded``; nodes made only of ``interior`` sheet
+    vertices (graph vertices) are dropped. (Nodes of a point path's surface samples have no
+    input vertex and stay.)"""
     nodes = refine_embedding(col.node_of_vertex, col.nodes, contracted, graph.positions)
     nodes_in = graph.to_input_units(nodes)
     vertex_node = col.node_of_vertex[graph.vertex_of_input][~excluded]
     points = graph.input_vertices[~excluded]
-    nodes_in, edges, vertex_node, kept = _compact(nodes_in, col.edges, vertex_node)
+    used = np.bincount(col.node_of_vertex[~interior], minlength=len(col.nodes)) > 0
+    nodes_in, edges, vertex_node, kept = _compact(nodes_in, col.edges, vertex_node, used)
     base = Skeleton.from_graph(nodes_in, edges, vertex_node, points)
     limit = None
     if sdf is not None:
@@ -198,7 +200,7 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray, *, sdf=N
                          np.zeros(0))
         info["nodes"] = 0
     else:
-        curve = _curve_skeleton(graph, contracted, col, excluded, sdf, ggt, gmt, info)
+        curve = _curve_skeleton(graph, contracted, col, excluded, interior, sdf, ggt, gmt, info)
     full = np.empty(len(excluded), dtype=np.int64)
     full[~excluded] = curve.vertex_node
     if outliers is not None:

@@ -27,6 +27,7 @@ from .errors import InputError
 from .skeleton import Skeleton
 from .weights import (
     GD_FLOOR_RELATIVE,
+    WEIGHT_POWER,
     geodesic_distances,
     inverse_distance_weights,
     segment_distances,
@@ -34,8 +35,13 @@ from .weights import (
     surface_visibility,
 )
 
-__all__ = ["Rig", "bone_weights", "hierarchy", "read_dmat", "read_tgf", "rig", "skin_weights",
-           "split_branches"]
+#: Bones longer than this fraction of the bounding-box diagonal are split (Rig joints): the
+#: segment skeleton has joints only at ends, junctions and bends, and a straight limb would be one
+#: bone. A quarter gives the CraGL cylinder (four bones along its length) four bones too.
+MAX_BONE = 0.25
+
+__all__ = ["MAX_BONE", "Rig", "bone_weights", "hierarchy", "read_dmat", "read_tgf", "rig",
+           "skin_weights", "split_branches", "subdivide_bones"]
 
 
 def hierarchy(nodes: np.ndarray, edges: np.ndarray, root: int) -> tuple[np.ndarray, np.ndarray]:
@@ -82,6 +88,29 @@ def hierarchy(nodes: np.ndarray, edges: np.ndarray, root: int) -> tuple[np.ndarr
     return np.asarray(order, dtype=np.int64), np.asarray(parents, dtype=np.int64)
 
 
+def subdivide_bones(nodes: np.ndarray, edges: np.ndarray, max_length: float):
+    """Split every edge longer than ``max_length`` into equal parts.
+
+    Returns ``nodes (K', 3)``, ``edges (E', 2)`` and ``source (K',)``: the original node of each
+    node, -1 for the new ones (which are appended).
+    """
+    nodes = np.asarray(nodes, dtype=np.float64)
+    out_nodes, out_edges = [nodes], []
+    k = len(nodes)
+    for a, b in np.asarray(edges, dtype=np.int64).tolist():
+        parts = int(np.ceil(np.linalg.norm(nodes[b] - nodes[a]) / max_length))
+        if parts <= 1:
+            out_edges.append((a, b))
+            continue
+        u = np.arange(1, parts)[:, None] / parts
+        out_nodes.append(nodes[a] + u * (nodes[b] - nodes[a]))
+        ids = [a, *range(k, k + parts - 1), b]
+        k += parts - 1
+        out_edges += list(zip(ids[:-1], ids[1:], strict=True))
+    source = np.r_[np.arange(len(nodes)), np.full(k - len(nodes), -1)]
+    return np.concatenate(out_nodes), np.asarray(out_edges, np.int64).reshape(-1, 2), source
+
+
 def split_branches(joints: np.ndarray, parents: np.ndarray, node: np.ndarray):
     """Give each branch of a joint with several children its own joint at the same place.
 
@@ -126,7 +155,8 @@ def split_branches(joints: np.ndarray, parents: np.ndarray, node: np.ndarray):
 
 
 def bone_weights(vertices, edges, heads, tails, influences: int = 4, *, faces=None,
-                 visible=None, smooth: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                 visible=None, smooth: bool = False, power: float = WEIGHT_POWER
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """Skin weights of ``vertices`` over bones ``heads[b] → tails[b]`` (eq. 3–4).
 
     Parameters
@@ -143,6 +173,8 @@ def bone_weights(vertices, edges, heads, tails, influences: int = 4, *, faces=No
         :func:`jaxskel.weights.surface_visibility`).
     smooth : bool
         Heat-diffuse the weights over the surface (:func:`jaxskel.weights.smooth_weights`).
+    power : float
+        ``w ∝ gd^−power`` (the seed's eq. 4 is power 1; see ``weights.WEIGHT_POWER``).
 
     Returns
     -------
@@ -158,7 +190,8 @@ def bone_weights(vertices, edges, heads, tails, influences: int = 4, *, faces=No
     e = np.asarray(edges, dtype=np.int64)
     h = float(np.median(np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1))) if len(e) else 1.0
     nearest = np.argmin(near, axis=1)
-    idx, w = inverse_distance_weights(gd, influences, GD_FLOOR_RELATIVE * h, fallback=nearest)
+    idx, w = inverse_distance_weights(gd, influences, GD_FLOOR_RELATIVE * h, fallback=nearest,
+                                      power=power)
     if smooth:
         if faces is None or len(faces) == 0:
             raise InputError("bone_weights(smooth=True) needs the faces to diffuse over.")
@@ -318,8 +351,8 @@ def read_dmat(path) -> np.ndarray:
 
 
 def rig(source, skeleton: Skeleton | None = None, influences: int = 4, *, root=None,
-        smooth: bool = False, max_vertices: int | None = None, params=None,
-        quiet: bool = True) -> Rig:
+        smooth: bool = False, power: float = WEIGHT_POWER, max_bone: float = MAX_BONE,
+        max_vertices: int | None = None, params=None, quiet: bool = True) -> Rig:
     """Bind a mesh (or point cloud) to its skeleton.
 
     Parameters
@@ -333,6 +366,11 @@ def rig(source, skeleton: Skeleton | None = None, influences: int = 4, *, root=N
         A position: the joint nearest to it becomes the root. Default: the skeleton's root.
     smooth : bool
         Heat-diffused weights instead of plain inverse geodesic distance.
+    power : float
+        Exponent of the inverse geodesic distance (the seed's eq. 4: 1).
+    max_bone : float
+        Bones longer than this fraction of the bounding-box diagonal are split, so that a
+        straight limb still has joints to bend at.
     max_vertices : int, optional
         Compute the geodesics on a decimated copy with at most this many vertices (the seed's
         down-sampling); every input vertex still gets weights, those of its graph vertex.
@@ -366,8 +404,9 @@ def rig(source, skeleton: Skeleton | None = None, influences: int = 4, *, root=N
     seg = segment_skeleton(skel, graph.input_vertices, inside=tree.inside if tree else None)
     start = seg.root if root is None else int(np.argmin(np.linalg.norm(
         seg.nodes - np.asarray(root, dtype=np.float64).reshape(1, 3), axis=1)))
-    order, parents = hierarchy(seg.nodes, seg.edges, max(start, 0))
-    joints, parents, order = split_branches(seg.nodes[order], parents, order)
+    nodes, edges, source_node = subdivide_bones(seg.nodes, seg.edges, max_bone * graph.diagonal)
+    order, parents = hierarchy(nodes, edges, max(start, 0))
+    joints, parents, order = split_branches(nodes[order], parents, source_node[order])
     child = np.flatnonzero(parents >= 0)
     lonely = np.setdiff1d(np.flatnonzero(parents < 0), parents[child])
     # Bones from each parent to its child, driven by the parent; a joint with neither parent
@@ -378,7 +417,7 @@ def rig(source, skeleton: Skeleton | None = None, influences: int = 4, *, root=N
     visible = (surface_visibility(tree, graph.vertices, graph.inward_normals())
                if tree is not None else None)
     bi, bw = bone_weights(graph.vertices, graph.edges(), heads, tails, influences,
-                          faces=graph.faces, visible=visible, smooth=smooth)
+                          faces=graph.faces, visible=visible, smooth=smooth, power=power)
     idx, w = _merge_to_joints(bi, bw, driver, len(joints), influences)
     idx, w = idx[graph.vertex_of_input], w[graph.vertex_of_input]
     return Rig(np.asarray(graph.input_vertices, dtype=np.float64),

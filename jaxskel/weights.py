@@ -13,10 +13,12 @@ vertices j by edges of length ‖h_k − v_j‖ (the distance to the handle), so
 over the entry set: a long bone is entered all along its length rather than at one point, and a
 vertex on a neighbouring limb, which does not see the handle, still reaches it around the surface.
 
-Weights (eq. 4): over the ``influences`` handles of smallest gd, w_ik ∝ 1/gd(i, k), normalised to
-sum to one (partition of unity), vectorised in JAX. The smooth variant diffuses the dense weights
-by implicit heat steps ``(M + t L) W′ = M W`` with the cotangent Laplacian L and lumped mass M of
-the mesh, then keeps the largest ``influences`` per vertex and renormalises.
+Weights (eq. 4): over the ``influences`` handles of smallest gd, w_ik ∝ gd(i, k)^−p, normalised
+to sum to one (partition of unity), vectorised in JAX. The seed has p = 1; the default here is
+``WEIGHT_POWER`` = 4 (measured below; ``power=1`` gives the seed's weights). The smooth variant
+diffuses the dense weights by implicit heat steps ``(M + t L) W′ = M W`` with the cotangent
+Laplacian L and lumped mass M of the mesh, then keeps the largest ``influences`` per vertex and
+renormalises.
 
 HOST: the graph and Dijkstra are scipy (``scipy.sparse.csgraph``), one call for all handles; the
 weight kernel is jitted.
@@ -35,12 +37,18 @@ from scipy.sparse.linalg import splu
 
 from .errors import InputError
 
-__all__ = ["geodesic_distances", "inverse_distance_weights", "point_segment_distance",
-           "segment_distances", "smooth_weights", "surface_visibility"]
+__all__ = ["WEIGHT_POWER", "geodesic_distances", "inverse_distance_weights",
+           "point_segment_distance", "segment_distances", "smooth_weights", "surface_visibility"]
 
 #: Lower bound of gd, relative to the mesh's median edge length: a vertex on a handle gets a
 #: large but finite inverse distance.
 GD_FLOOR_RELATIVE = 1e-3
+#: Exponent of the inverse distance in eq. 4. The seed's weights are 1/gd (power 1); on the CraGL
+#: rigs (benchmarks/rig_quality.py, their skeletons and bone transforms) power 1 gives a mean
+#: pose error of 6.2–7.6% of the diagonal on the cylinder and 3.0–7.3% on the cube, power 4
+#: 0.6–0.9% and 0.2–0.6% (power 8: 1.1–1.9%, 0.3–1.0%). 1/gd spreads a vertex over all its
+#: influences almost evenly wherever the bones are not much closer than its distance to them.
+WEIGHT_POWER = 4.0
 #: Heat-diffusion time of the smooth variant, in units of (median edge length)² × this many
 #: steps: t = SMOOTH_STEPS · h², so the weights spread over about √SMOOTH_STEPS edges.
 SMOOTH_STEPS = 16.0
@@ -153,10 +161,11 @@ def surface_visibility(tree, vertices: np.ndarray, inward: np.ndarray):
 
 
 @functools.partial(jax.jit, static_argnums=2)
-def _idw(gd: jax.Array, floor: float, k: int):
+def _idw(gd: jax.Array, floor: float, k: int, power: float):
     neg, idx = jax.lax.top_k(-gd, k)
     d = jnp.maximum(-neg, floor)
-    w = jnp.where(jnp.isfinite(d), 1.0 / d, 0.0)
+    # Relative to the nearest handle, so that a large power cannot underflow.
+    w = jnp.where(jnp.isfinite(d), (d[:, :1] / d) ** power, 0.0)
     total = jnp.sum(w, axis=1, keepdims=True)
     # A vertex that reaches no handle at all (a separate component) takes its nearest one.
     w = jnp.where(total > 0, w / jnp.where(total > 0, total, 1.0),
@@ -165,9 +174,10 @@ def _idw(gd: jax.Array, floor: float, k: int):
 
 
 def inverse_distance_weights(gd: np.ndarray, influences: int, floor: float,
-                             fallback: np.ndarray | None = None
+                             fallback: np.ndarray | None = None, power: float = WEIGHT_POWER
                              ) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 4 over the ``influences`` smallest distances of each row of ``gd`` (n, H).
+    """Eq. 4 over the ``influences`` smallest distances of each row of ``gd`` (n, H):
+    ``w ∝ gd^−power`` (the seed: power 1).
 
     Returns ``joint_index (n, I)`` int64 and ``weight (n, I)`` float64, I = min(influences, H),
     rows non-negative and summing to one, sorted by decreasing weight. Rows whose distances are
@@ -176,7 +186,7 @@ def inverse_distance_weights(gd: np.ndarray, influences: int, floor: float,
     if influences < 1:
         raise InputError(f"skin weights need influences >= 1, got {influences}.")
     k = min(int(influences), gd.shape[1])
-    idx, w = _idw(jnp.asarray(gd), float(floor), k)
+    idx, w = _idw(jnp.asarray(gd), float(floor), k, float(power))
     idx, w = np.asarray(idx, dtype=np.int64), np.asarray(w, dtype=np.float64)
     lost = ~np.isfinite(gd).any(axis=1)
     if lost.any() and fallback is not None:
