@@ -27,6 +27,7 @@ _persistent_cache()
 
 from . import quality as quality  # noqa: E402
 from . import shapes as shapes  # noqa: E402
+from . import skinning as skinning  # noqa: E402
 from .contraction import ContractionParams as ContractionParams  # noqa: E402
 from .contraction import ContractionResult as ContractionResult  # noqa: E402
 from .contraction import contract as contract  # noqa: E402
