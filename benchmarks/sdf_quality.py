@@ -22,6 +22,7 @@ import time
 import warnings
 from pathlib import Path
 
+import jax
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
@@ -94,6 +95,9 @@ def main(argv=None) -> int:
                   f"{r['cycle_rank']} ({genus}) | {r['inside']:.3f} | "
                   f"{r['median_centredness']:.3f} | {r['reliability']:.3f} | {r['triangles']} | "
                   f"{r['seconds']:.1f} |", flush=True)
+        # Each mode and size bucket compiles its own kernels; without this a long run runs out
+        # of memory maps for compiled code.
+        jax.clear_caches()
     print("\n| mode | cycle rank = genus | leaves = limbs | inside ≥ 0.995 | median centredness "
           "| min reliability | median reliability | total s |")
     print("|---|---|---|---|---|---|---|---|")

@@ -95,8 +95,12 @@ SHEET_NEIGHBOURS = 16
 SHEET_ALIGNMENT = 0.85
 #: ... and their mean is at most this long (one side alone gives about 1).
 SHEET_BALANCE = 0.5
-#: Connected pieces of sheet vertices smaller than this are left to the curve skeleton.
+#: Connected pieces of sheet vertices smaller than this, or than this fraction of all vertices,
+#: are left to the curve skeleton: small patches where a tube or junction flattened locally
+#: (tendocat's twirl: seven patches of 50-150 vertices) cut holes in the surface that the
+#: surgery turns into spurious loops.
 SHEET_MIN_VERTICES = 50
+SHEET_MIN_FRACTION = 0.05
 #: Spacing of sheet nodes, in the graph's normalised frame (RMS radius 1).
 SHEET_CELL = 0.2
 #: SDF grouping (seed eq. 8) merges only nodes whose vertices, in contracted space, still spread

@@ -52,8 +52,8 @@ def sheet_vertices(contracted: np.ndarray, normals: np.ndarray, faces: np.ndarra
         True where the normals of the k nearest contracted positions form two antipodal bundles
         (largest eigenvalue of their second moment ≥ ``SHEET_ALIGNMENT`` of the trace and mean
         length ≤ ``SHEET_BALANCE``), after one majority vote over each one-ring; connected
-        pieces of fewer than ``SHEET_MIN_VERTICES`` vertices are dropped, and holes of fewer
-        vertices filled.
+        pieces smaller than ``SHEET_MIN_VERTICES`` or ``SHEET_MIN_FRACTION`` of the vertices
+        are dropped, and holes as small filled.
     """
     n = len(contracted)
     if n < 4 or len(faces) == 0:
@@ -77,13 +77,15 @@ def sheet_vertices(contracted: np.ndarray, normals: np.ndarray, faces: np.ndarra
 
 
 def _large_pieces(adj: sp.csr_matrix, mask: np.ndarray) -> np.ndarray:
-    """``mask`` without its connected pieces of fewer than ``SHEET_MIN_VERTICES`` vertices."""
+    """``mask`` without its connected pieces smaller than ``SHEET_MIN_VERTICES`` or
+    ``SHEET_MIN_FRACTION`` of all vertices."""
     keep = np.zeros(len(mask), bool)
     if not mask.any():
         return keep
     _, label = connected_components(adj[mask][:, mask], directed=False)
     size = np.bincount(label)
-    keep[np.flatnonzero(mask)[size[label] >= C.SHEET_MIN_VERTICES]] = True
+    least = max(C.SHEET_MIN_VERTICES, C.SHEET_MIN_FRACTION * len(mask))
+    keep[np.flatnonzero(mask)[size[label] >= least]] = True
     return keep
 
 
