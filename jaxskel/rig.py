@@ -280,6 +280,10 @@ class Rig:
         if ext == ".glb":
             from .gltf import write_glb
 
+            if len(self.faces) == 0:
+                raise InputError(f"Rig.save({str(path)!r}): this rig binds a point cloud, which "
+                                 "has no triangles for a skinned glTF mesh; save it as .npz or "
+                                 ".dmat, or rig a mesh of the scan.")
             return write_glb(path, self.vertices, self.faces, self.joints, self.parents,
                              self.joint_index, self.weight)
         if ext == ".npz":

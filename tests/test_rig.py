@@ -103,6 +103,8 @@ def test_a_point_cloud_can_be_rigged():
     r = jaxskel.rig(pts)
     assert r.joint_index.shape[0] == len(pts) and len(r.faces) == 0
     np.testing.assert_allclose(r.weights.sum(axis=1), 1.0, atol=1e-6)
+    with pytest.raises(InputError, match="npz"):
+        r.save("cloud.glb")
 
 
 def test_bad_rig_requests_are_rejected():
