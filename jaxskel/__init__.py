@@ -31,6 +31,7 @@ from . import skinning as skinning  # noqa: E402
 from .contraction import ContractionParams as ContractionParams  # noqa: E402
 from .contraction import ContractionResult as ContractionResult  # noqa: E402
 from .contraction import contract as contract  # noqa: E402
+from .contraction import contract_batch as contract_batch  # noqa: E402
 from .errors import ContractionWarning as ContractionWarning  # noqa: E402
 from .errors import InputError as InputError  # noqa: E402
 from .meshgraph import MeshGraph as MeshGraph  # noqa: E402

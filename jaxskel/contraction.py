@@ -388,6 +388,29 @@ def size_bucket(n: int) -> int:
     return ((n + p - 1) // p) * p
 
 
+def _kernel_inputs(graph, p: ContractionParams, pad: bool):
+    """Host: the padded neighbourhoods, multigrid hierarchy (or None), faces, face mask,
+    closedness and padded size that the kernels take for ``graph``."""
+    n = graph.n
+    n_pad = size_bucket(n) if pad else n
+    r_pad = max(4, -(-graph.ring.shape[1] // 4) * 4) if pad else graph.ring.shape[1]
+    nb = lap.from_graph(graph, n_pad, r_pad)
+    pre = p.preconditioner
+    if pre == "auto":
+        pre = "multigrid" if n >= MULTIGRID_MIN_VERTICES else "jacobi"
+    hierarchy = (mg.build_hierarchy(np.asarray(nb.ring), np.asarray(nb.ring_mask),
+                                    bucket=size_bucket if pad else None)
+                 if pre == "multigrid" else None)
+    f = graph.faces
+    f_pad = size_bucket(len(f)) if pad else len(f)
+    faces = np.zeros((f_pad, 3), np.int32)
+    faces[: len(f)] = f
+    face_mask = np.zeros(f_pad, bool)
+    face_mask[: len(f)] = True
+    closed = bool(graph.report.get("closed", False))
+    return nb, hierarchy, jnp.asarray(faces), jnp.asarray(face_mask), jnp.bool_(closed), n_pad
+
+
 def contract(graph, params: ContractionParams | None = None, *, positions=None, centres=None,
              sdf=None, jit: bool = True, pad: bool = True) -> ContractionResult:
     """Contract a mesh graph towards its curve skeleton.
@@ -431,24 +454,9 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     """
     p = ContractionParams() if params is None else params
     n = graph.n
-    n_pad = size_bucket(n) if pad else n
-    r_pad = max(4, -(-graph.ring.shape[1] // 4) * 4) if pad else graph.ring.shape[1]
-    nb = lap.from_graph(graph, n_pad, r_pad)
-    pre = p.preconditioner
-    if pre == "auto":
-        pre = "multigrid" if n >= MULTIGRID_MIN_VERTICES else "jacobi"
-    hierarchy = (mg.build_hierarchy(np.asarray(nb.ring), np.asarray(nb.ring_mask),
-                                    bucket=size_bucket if pad else None)
-                 if pre == "multigrid" else None)
+    nb, hierarchy, faces, face_mask, closed, n_pad = _kernel_inputs(graph, p, pad)
     x = graph.positions if positions is None else positions
     x = jnp.zeros((n_pad, 3), dtype=jnp.asarray(x).dtype).at[:n].set(x)
-    f = graph.faces
-    f_pad = size_bucket(len(f)) if pad else len(f)
-    faces = np.zeros((f_pad, 3), np.int32)
-    faces[: len(f)] = f
-    face_mask = np.zeros(f_pad, bool)
-    face_mask[: len(f)] = True
-    closed = bool(graph.report.get("closed", False))
     c_pad = s_pad = None
     if sdf is None and (p.sdf_weights or (p.centring and centres is None)):
         from .sdf import graph_sdf
@@ -464,11 +472,10 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     fn = _contract_jit if jit else _contract
     if not jit:
         with jax.disable_jit():
-            xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
-                                      jnp.bool_(closed), p, hierarchy, c_pad, s_pad)
+            xs, it, reason, hist = fn(x, nb, faces, face_mask, closed, p, hierarchy, c_pad,
+                                      s_pad)
     else:
-        xs, it, reason, hist = fn(x, nb, jnp.asarray(faces), jnp.asarray(face_mask),
-                                  jnp.bool_(closed), p, hierarchy, c_pad, s_pad)
+        xs, it, reason, hist = fn(x, nb, faces, face_mask, closed, p, hierarchy, c_pad, s_pad)
     xs = xs[:n]
     result = ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
     sv = np.linalg.svd(graph.positions - graph.positions.mean(axis=0), compute_uv=False)
@@ -491,3 +498,64 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
                 "iterate, partly contracted. Raise ContractionParams.max_iterations or wl0 to "
                 "contract further.", ContractionWarning, stacklevel=2)
     return result
+
+
+_contract_batch_jit = jax.jit(jax.vmap(_contract, in_axes=(0,) + (None,) * 8))
+
+
+def contract_batch(graph, positions, params: ContractionParams | None = None, *,
+                   pad: bool = True) -> ContractionResult:
+    """Contract several poses of one mesh in one vmapped, compiled computation.
+
+    Poses of one figure share its connectivity, so they share the fixed neighbourhoods (and the
+    multigrid hierarchy) of ``graph``; only the positions differ. Each pose is normalised by
+    the graph's centre and scale (the contraction does not depend on translation).
+
+    Parameters
+    ----------
+    graph : MeshGraph
+        Of one pose (the rest pose), loaded at full resolution.
+    positions : (B, N, 3) array
+        The input vertices of each pose, in the input's units and order (N = the number of
+        input vertices of ``graph``).
+    params : ContractionParams, optional
+        Without the SDF terms (their targets depend on each pose's own shape diameter).
+
+    Returns
+    -------
+    ContractionResult
+        Every field with a leading batch axis B: ``positions (B, n, 3)`` over the graph's
+        vertices, ``iterations (B,)``, ``reason (B,)``, history rows ``(B, max_iterations)``.
+        Equal to a loop of :func:`contract` over the poses to within floating-point rounding.
+    """
+    from .errors import InputError
+
+    p = ContractionParams() if params is None else params
+    if p.centring or p.sdf_weights:
+        raise InputError("contract_batch: the SDF terms need each pose's own shape diameter; "
+                         "contract the poses one by one with jaxskel.contract, or turn wc and "
+                         "sdf_weights off.")
+    if graph.report.get("cloud"):
+        raise InputError("contract_batch takes a mesh in several poses; point-cloud scans do not "
+                         "share their points, so contract them one by one with jaxskel.contract.")
+    if "decimated_from" in graph.report:
+        raise InputError("contract_batch: the graph was decimated, so its vertices are not the "
+                         "input's; load it with max_vertices=None, or contract the poses one by "
+                         "one.")
+    pos = np.asarray(positions, dtype=np.float64)
+    n_in = len(graph.input_vertices)
+    if pos.ndim != 3 or pos.shape[1:] != (n_in, 3):
+        raise InputError(f"contract_batch: positions must have shape (B, {n_in}, 3), one row per "
+                         f"input vertex of each pose; got {pos.shape}.")
+    if not np.isfinite(pos).all():
+        raise InputError("contract_batch: positions contain NaN or inf.")
+    n = graph.n
+    rep = np.empty(n, dtype=np.int64)
+    rep[graph.vertex_of_input[::-1]] = np.arange(n_in)[::-1]  # first input vertex of each
+    x = (pos[:, rep] - graph.center) / graph.scale
+    nb, hierarchy, faces, face_mask, closed, n_pad = _kernel_inputs(graph, p, pad)
+    xb = jnp.zeros((len(x), n_pad, 3)).at[:, :n].set(x)
+    xs, it, reason, hist = _contract_batch_jit(xb, nb, faces, face_mask, closed, p, hierarchy,
+                                               None, None)
+    xs = xs[:, :n]
+    return ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
