@@ -35,6 +35,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 from scipy.sparse.linalg import splu
 
+from .contraction import size_bucket
 from .errors import InputError
 
 __all__ = ["WEIGHT_POWER", "geodesic_distances", "inverse_distance_weights",
@@ -186,8 +187,12 @@ def inverse_distance_weights(gd: np.ndarray, influences: int, floor: float,
     if influences < 1:
         raise InputError(f"skin weights need influences >= 1, got {influences}.")
     k = min(int(influences), gd.shape[1])
-    idx, w = _idw(jnp.asarray(gd), float(floor), k, float(power))
-    idx, w = np.asarray(idx, dtype=np.int64), np.asarray(w, dtype=np.float64)
+    n = len(gd)
+    # Rows padded to a size bucket, so that meshes of similar sizes share one compilation.
+    padded = np.full((size_bucket(n), gd.shape[1]), np.inf)
+    padded[:n] = gd
+    idx, w = _idw(jnp.asarray(padded), float(floor), k, float(power))
+    idx, w = np.asarray(idx, dtype=np.int64)[:n], np.asarray(w, dtype=np.float64)[:n]
     lost = ~np.isfinite(gd).any(axis=1)
     if lost.any() and fallback is not None:
         idx[lost, 0] = fallback[lost]
