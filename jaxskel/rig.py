@@ -397,8 +397,23 @@ def rig(source, skeleton: Skeleton | None = None, influences: int = 4, *, root=N
     if isinstance(source, MeshGraph):
         raise InputError("jaxskel.rig binds the mesh as given: pass the mesh (a path, a "
                          "trimesh, (vertices, faces) or points), not a MeshGraph.")
-    graph = load(source, max_vertices=max_vertices)
-    skel = skeleton if skeleton is not None else skeletonize(source, params, quiet=quiet)
+    from .constants import SKELETON_MAX_VERTICES
+    from .io import read
+
+    # Read the input once: the rig binds it as given, and the graph and skeleton come from it.
+    kind, vertices, extra = read(source, "jaxskel.rig")
+    if kind == "mesh":
+        given, faces = (vertices, extra), np.asarray(extra, dtype=np.int64).reshape(-1, 3)
+    else:
+        given = vertices if extra is None else np.hstack([vertices, extra])
+        faces = np.zeros((0, 3), np.int64)
+    graph = load(given, max_vertices=max_vertices)
+    if skeleton is not None:
+        skel = skeleton
+    else:
+        # The skeleton is extracted on the same graph unless skeletonize would decimate it.
+        small = graph.n <= SKELETON_MAX_VERTICES
+        skel = skeletonize(graph if small else given, params, quiet=quiet)
     if len(skel.vertex_node) != len(graph.input_vertices):
         raise InputError(f"jaxskel.rig: the skeleton maps {len(skel.vertex_node)} vertices but "
                          f"the mesh has {len(graph.input_vertices)}; pass the skeleton of this "
@@ -424,23 +439,8 @@ def rig(source, skeleton: Skeleton | None = None, influences: int = 4, *, root=N
                           faces=graph.faces, visible=visible, smooth=smooth, power=power)
     idx, w = _merge_to_joints(bi, bw, driver, len(joints), influences)
     idx, w = idx[graph.vertex_of_input], w[graph.vertex_of_input]
-    return Rig(np.asarray(graph.input_vertices, dtype=np.float64),
-               np.asarray(_input_faces(source), dtype=np.int64), joints, parents, idx, w, order)
-
-
-def _input_faces(source) -> np.ndarray:
-    """The input's own faces (a rig binds the mesh as given); none for a point cloud."""
-    from .io import read
-
-    if isinstance(source, (tuple, list)) and len(source) == 2:
-        return np.asarray(source[1]).reshape(-1, 3)
-    faces = getattr(source, "faces", None)
-    if faces is not None:
-        return np.asarray(faces).reshape(-1, 3)
-    if isinstance(source, np.ndarray) or not isinstance(source, (str, Path)):
-        return np.zeros((0, 3), np.int64)
-    kind, _, f = read(source)
-    return np.asarray(f).reshape(-1, 3) if kind == "mesh" else np.zeros((0, 3), np.int64)
+    return Rig(np.asarray(graph.input_vertices, dtype=np.float64), faces, joints, parents, idx,
+               w, order)
 
 
 def skin_weights(mesh, skeleton: Skeleton | None = None, influences: int = 4, *,

@@ -291,6 +291,19 @@ def _forward_kinematics(rest, parents, rotations, root_translation):
     return world, posed
 
 
+def _pose_arguments(call, rest, parents, rotations, root_translation):
+    """Host: check a rig and a pose; returns them as arrays (``parents`` as a static tuple)."""
+    rest = jnp.asarray(rest)
+    parents = check_parents(parents, rest.shape[0])
+    rotations = jnp.asarray(rotations)
+    if rotations.shape[0] != rest.shape[0]:
+        raise InputError(f"{call}: rotations has {rotations.shape[0]} joints but rest has "
+                         f"{rest.shape[0]}.")
+    if root_translation is not None:
+        root_translation = jnp.asarray(root_translation)
+    return rest, parents, rotations, root_translation
+
+
 def forward_kinematics(rest, parents, rotations, root_translation=None):
     """World rotations and posed positions of the joints.
 
@@ -312,14 +325,8 @@ def forward_kinematics(rest, parents, rotations, root_translation=None):
     posed_joints : (J, 3) float
         ``p_j = p_parent + Q_parent (rest_j − rest_parent)``; roots ``rest_j + root_translation``.
     """
-    rest = jnp.asarray(rest)
-    parents = check_parents(parents, rest.shape[0])
-    rotations = jnp.asarray(rotations)
-    if rotations.shape[0] != rest.shape[0]:
-        raise InputError(f"forward_kinematics: rotations has {rotations.shape[0]} joints but rest "
-                         f"has {rest.shape[0]}.")
-    if root_translation is not None:
-        root_translation = jnp.asarray(root_translation)
+    rest, parents, rotations, root_translation = _pose_arguments(
+        "forward_kinematics", rest, parents, rotations, root_translation)
     return _forward_kinematics(rest, parents, rotations, root_translation)
 
 
@@ -456,13 +463,7 @@ def deform(vertices, joint_index, weight, rest, parents, rotations, root_transla
     """
     if method not in METHODS:
         raise InputError(f"deform: method must be one of {METHODS}, got {method!r}.")
-    rest = jnp.asarray(rest)
-    parents = check_parents(parents, rest.shape[0])
-    rotations = jnp.asarray(rotations)
-    if rotations.shape[0] != rest.shape[0]:
-        raise InputError(f"deform: rotations has {rotations.shape[0]} joints but rest has "
-                         f"{rest.shape[0]}.")
-    if root_translation is not None:
-        root_translation = jnp.asarray(root_translation)
+    rest, parents, rotations, root_translation = _pose_arguments(
+        "deform", rest, parents, rotations, root_translation)
     return _deform(jnp.asarray(vertices), jnp.asarray(joint_index), jnp.asarray(weight), rest,
                    parents, rotations, root_translation, method)
