@@ -1,9 +1,18 @@
-"""Throughput of ``jaxskel.contract_batch`` against a loop of ``jaxskel.contract`` over poses.
+"""Throughput of ``jaxskel.contract_batch`` against a loop of ``jaxskel.contract`` over scans.
 
-Poses of the generated quadruped (a smooth bend and a random rotation each), warm timings of
-both after one call of each has compiled.
+Two pose sets, each contracted both ways in one run:
 
-    python benchmarks/batch_speed.py [--poses 8]
+- ``crane``: the three poses of Vlasic et al.'s crane (10,002 vertices, ../shared/data) and five
+  in-between poses blended from them, eight scans in all, each under its own random rigid
+  motion;
+- ``quadruped``: the generated quadruped (5,314 graph vertices), eight poses, each a smooth
+  bend and a random rigid motion (always available).
+
+The loop contracts each pose's graph (:meth:`jaxskel.MeshGraph.posed`, the same connectivity) with
+:func:`jaxskel.contract`; the batch contracts all of them in one call. Warm timings: one call of
+each compiles first. Also checks that batch and loop agree.
+
+    python benchmarks/batch_speed.py [--poses 8] [--sets crane quadruped]
 """
 
 from __future__ import annotations
@@ -12,6 +21,7 @@ import argparse
 import platform
 import sys
 import time
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -19,38 +29,75 @@ from scipy.spatial.transform import Rotation
 
 import jaxskel
 
+CRANE = Path(__file__).resolve().parents[2] / "shared" / "data" / "poses" / "vlasic_crane"
+
+
+def crane_poses(count: int, rng):
+    meshes = [jaxskel.io.read_mesh(p) for p in sorted(CRANE.glob("mesh_*.obj"))]
+    rest = meshes[0]
+    keys = [np.asarray(m[0], np.float64) for m in meshes]
+    blends = [(0, 1, 1 / 3), (0, 1, 2 / 3), (1, 2, 1 / 3), (1, 2, 2 / 3), (0, 2, 1 / 2)]
+    shapes = keys + [(1 - t) * keys[a] + t * keys[b] for a, b, t in blends]
+    poses = [s @ Rotation.random(random_state=rng).as_matrix().T + rng.normal(size=3)
+             for s in shapes[:count]]
+    return (np.asarray(rest[0]), np.asarray(rest[1])), np.stack(poses)
+
+
+def quadruped_poses(count: int, rng):
+    f = jaxskel.shapes.quadruped()
+    poses = [(f.vertices + 0.03 * np.sin(3 * f.vertices[:, [1, 2, 0]] + b))
+             @ Rotation.random(random_state=rng).as_matrix().T for b in range(count)]
+    return (f.vertices, f.faces), np.stack(poses)
+
+
+def run(name, mesh, poses, p):
+    g = jaxskel.load(mesh, max_vertices=None)
+    graphs = [g.posed(x) for x in poses]
+
+    def loop():
+        return [jaxskel.contract(gp, p) for gp in graphs]
+
+    def batch():
+        return jaxskel.contract_batch(g, poses, p)
+
+    def timed(fn):
+        t = time.perf_counter()
+        out = jax.block_until_ready(fn())
+        return out, time.perf_counter() - t
+
+    timed(loop)
+    timed(batch)
+    one, t_loop = timed(loop)
+    many, t_batch = timed(batch)
+    err = max(float(np.abs(np.asarray(many.positions[b]) - np.asarray(r.positions)).max())
+              for b, r in enumerate(one)) / g.diagonal
+    its = [int(r.iterations) for r in one]
+    print(f"| {name} | {len(poses)} × {g.n} | {t_loop:.2f} | {t_batch:.2f} | "
+          f"{t_loop / t_batch:.2f} | {its} | {np.asarray(many.iterations).tolist()} | "
+          f"{err:.1e} |", flush=True)
+
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--poses", type=int, default=8)
+    ap.add_argument("--sets", nargs="+", default=["crane", "quadruped"])
     args = ap.parse_args(argv)
-    f = jaxskel.shapes.quadruped()
-    g = jaxskel.load((f.vertices, f.faces))
-    rng = np.random.default_rng(0)
-    poses = np.stack([(f.vertices + 0.03 * np.sin(3 * f.vertices[:, [1, 2, 0]] + b))
-                      @ Rotation.random(random_state=rng).as_matrix().T
-                      for b in range(args.poses)])
     p = jaxskel.ContractionParams()
-    rep = np.empty(g.n, dtype=np.int64)
-    rep[g.vertex_of_input[::-1]] = np.arange(len(f.vertices))[::-1]
-
-    def loop():
-        return jax.block_until_ready([
-            jaxskel.contract(g, p, positions=(x[rep] - g.center) / g.scale).positions
-            for x in poses])
-
-    def batch():
-        return jax.block_until_ready(jaxskel.contract_batch(g, poses, p).positions)
-
-    loop()
-    batch()
-    print(f"# {platform.machine()}, devices {jax.devices()}")
-    for name, fn in (("loop", loop), ("batch", batch)):
-        t = time.perf_counter()
-        fn()
-        dt = time.perf_counter() - t
-        print(f"{name}: {args.poses} poses of {g.n} vertices in {dt:.2f} s "
-              f"({dt / args.poses:.2f} s per pose)")
+    print(f"# {platform.machine()}, {jax.device_count()} device(s) {jax.devices()[0].platform}")
+    print("| set | scans × vertices | loop (s) | batch (s) | loop / batch | iterations, loop | "
+          "iterations, batch | max difference / diagonal |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name in args.sets:
+        rng = np.random.default_rng(0)
+        if name == "crane":
+            if not CRANE.exists():
+                print(f"| crane | skipped: {CRANE} not found | | | | | | |")
+                continue
+            mesh, poses = crane_poses(args.poses, rng)
+        else:
+            mesh, poses = quadruped_poses(args.poses, rng)
+        run(name, mesh, poses, p)
+        jax.clear_caches()
     return 0
 
 

@@ -13,6 +13,7 @@ The CG is preconditioned by ``P⁻²`` with ``P`` a second-order operator (see :
 from __future__ import annotations
 
 import dataclasses
+import functools
 import warnings
 from typing import NamedTuple
 
@@ -298,8 +299,30 @@ def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams, hierarchy=None
     return spd_solve(matvec, rhs, x, precond, tol=p.cg_tol, maxiter=p.cg_max_iterations)
 
 
-def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: ContractionParams,
-              hierarchy=None, centres=None, sdf_scale=None):
+class _Frame(NamedTuple):
+    """Per-scan constants of a contraction, fixed by its start positions."""
+
+    area0: jax.Array      # (n,) one-ring areas A⁰
+    total0: jax.Array     # () total of A⁰
+    wl_init: jax.Array    # () W_L⁰ (absolute)
+    vol0: jax.Array       # () |volume⁰|
+    diag0: jax.Array      # () bounding-box diagonal
+
+
+class _State(NamedTuple):
+    """Per-scan carry of the outer loop."""
+
+    x: jax.Array          # (n, 3)
+    wl: jax.Array         # (n,)
+    wh: jax.Array         # (n,)
+    done: jax.Array       # () bool
+    reason: jax.Array     # () int32, index into REASONS (0 while running)
+    it: jax.Array         # () int32
+    prev_ratio: jax.Array  # () area ratio of the last iteration done
+
+
+def _start(x0, nb: lap.Neighbourhoods, faces, face_mask, p: ContractionParams):
+    """One scan's constants and initial state."""
     vmask = nb.vertex_mask
     area0 = lap.one_ring_areas(x0, nb)
     total0 = jnp.sum(area0)
@@ -307,61 +330,101 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
     # Mean face area (each face is in three one-rings).
     h2 = total0 / (3.0 * n_real) * 1.5
     wl_init = p.wl0 / jnp.maximum(h2, C.TINY)
-    wl = jnp.where(vmask, wl_init, 0.0)
-    wh = jnp.full_like(area0, 1.0) * p.wh0
-    vol0 = jnp.abs(_volume(x0, faces, face_mask))
-    wc = None if centres is None else jnp.where(vmask, p.wc * p.wh0, 0.0)
-    diag0 = _bbox_diag(x0, vmask)
+    frame = _Frame(area0, total0, wl_init, jnp.abs(_volume(x0, faces, face_mask)),
+                   _bbox_diag(x0, vmask))
+    state = _State(x0, jnp.where(vmask, wl_init, 0.0), jnp.full_like(area0, 1.0) * p.wh0,
+                   jnp.bool_(False), jnp.int32(0), jnp.int32(0), jnp.asarray(1.0, x0.dtype))
+    return frame, state
 
-    def body(carry, _):
-        x, wl, wh, done, reason, it, prev_ratio = carry
-        # Iterations after the stop are skipped, not computed and masked: the scan's length is
-        # the static maximum, and a solve costs as much as any other once the shape has stopped.
+
+def _centring_weights(s: _State, f: _Frame, nb: lap.Neighbourhoods, p: ContractionParams):
+    """``W_C`` of eq. 6, grown with ``W_L`` so that the centring keeps its share."""
+    return jnp.where(nb.vertex_mask, p.wc * p.wh0, 0.0) * (s.wl / f.wl_init)
+
+
+def _advance(s: _State, f: _Frame, x_new, info: SolveInfo, nb: lap.Neighbourhoods, faces,
+             face_mask, closed, p: ContractionParams, sdf_scale=None):
+    """After a solve: the stopping tests and the weight updates of one scan.
+
+    Returns the next state and this iteration's ``History`` row. A scan that had already
+    stopped keeps its state; so does one whose solve went unstable (the last finite iterate).
+    """
+    vmask = nb.vertex_mask
+    done = s.done
+    area = lap.one_ring_areas(x_new, nb)
+    ratio = jnp.sum(area) / f.total0
+    vratio = jnp.where(closed, jnp.abs(_volume(x_new, faces, face_mask)) / f.vol0, 1.0)
+    finite = jnp.all(jnp.isfinite(x_new))
+    grew = _bbox_diag(jnp.where(finite, x_new, s.x), vmask) > 1.05 * f.diag0
+    unstable = ~finite | grew
+    x_next = jnp.where(done | unstable, s.x, x_new)
+    new_reason = jnp.select(
+        [unstable, (vratio < p.volume_ratio) & (ratio < p.sheet_area_ratio),
+         ratio < p.area_ratio,
+         (ratio > p.stall_ratio * s.prev_ratio) & (s.it >= 3)],
+        [4, 1, 2, 5], 0)
+    stop_now = ~done & (new_reason > 0)
+    reason = jnp.where(stop_now, new_reason, s.reason)
+    active = ~done
+    it = s.it + jnp.where(active & ~unstable, 1, 0)
+    # Weight updates: W_L ← s_L·W_L (capped), W_H,i ← W_H⁰·√(A⁰/A) (capped).
+    wl_next = jnp.where(done, s.wl, jnp.minimum(s.wl * p.sl, f.wl_init * C.WL_CAP_FACTOR))
+    area_safe = jnp.maximum(area, f.area0 / C.WH_CAP**2 + C.TINY)
+    growth = (jnp.where(vmask, f.area0, 1.0) / area_safe) ** p.wh_exponent
+    # A point with no triangle around it (a degenerate cloud neighbourhood) has no area to
+    # follow: it keeps W_H⁰.
+    growth = jnp.where(f.area0 > C.TINY, growth, 1.0)
+    if sdf_scale is not None:
+        # Seed eq. 10: W_H,i / (SDFnorm_i (1 − bias) + bias); sdf_scale holds SDFnorm_i.
+        growth = growth / (sdf_scale * (1.0 - p.sdf_bias) + p.sdf_bias)
+    wh_new = jnp.minimum(p.wh0 * growth, C.WH_CAP)
+    wh_next = jnp.where(done, s.wh, jnp.where(vmask, wh_new, p.wh0))
+    row = History(active, jnp.where(active, ratio, jnp.nan * 0), jnp.where(active, vratio, 0.0),
+                  jnp.where(active, info.iterations, 0), jnp.where(active, info.residual, 0.0))
+    prev = jnp.where(active, ratio, s.prev_ratio)
+    return _State(x_next, wl_next, wh_next, done | stop_now, reason, it, prev), row
+
+
+def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: ContractionParams,
+              hierarchy=None, centres=None, sdf_scale=None, scans_own_graph: bool = False):
+    """The contraction of a batch of scans, compiled as one computation.
+
+    ``x0`` (B, n, 3), ``centres`` (B, n, 3) and ``sdf_scale`` (B, n) carry one row per scan;
+    ``nb``, ``faces``, ``face_mask``, ``closed`` and ``hierarchy`` are shared by the scans (poses
+    of one mesh) or, with ``scans_own_graph``, stacked with a leading B axis as well (padded
+    point clouds). One scan is a batch of one.
+
+    The outer loop is a ``lax.scan`` of ``max_iterations`` steps. Each step solves every scan
+    (``jax.vmap`` of :func:`step`) under one ``lax.cond`` that skips the solve once *all* scans
+    have stopped: the test is outside the vmap, so it stays a branch and is not turned into a
+    select that would run every solve. A scan that stops earlier than the others is solved on
+    and masked (its state is kept).
+    """
+    g = 0 if scans_own_graph else None
+    shared = (g, g, g, g)
+    frame, state = jax.vmap(_start, in_axes=(0, g, g, g, None))(x0, nb, faces, face_mask, p)
+
+    def solve_one(s, f, nb, hierarchy, centres):
+        wc = None if centres is None else _centring_weights(s, f, nb, p)
+        return step(s.x, s.wl, s.wh, nb, p, hierarchy, wc, centres)
+
+    def body(s, _):
+        skipped = (s.x, SolveInfo(jnp.zeros(s.it.shape, jnp.int32),
+                                  jnp.zeros(s.it.shape, s.x.dtype)))
         x_new, info = jax.lax.cond(
-            done, lambda: (x, SolveInfo(jnp.int32(0), jnp.zeros((), x.dtype))),
-            lambda: step(x, wl, wh, nb, p, hierarchy,
-                         None if wc is None else wc * (wl / wl_init), centres))
-        area = lap.one_ring_areas(x_new, nb)
-        ratio = jnp.sum(area) / total0
-        vratio = jnp.where(closed, jnp.abs(_volume(x_new, faces, face_mask)) / vol0, 1.0)
-        finite = jnp.all(jnp.isfinite(x_new))
-        grew = _bbox_diag(jnp.where(finite, x_new, x), vmask) > 1.05 * diag0
-        unstable = ~finite | grew
-        x_next = jnp.where(done | unstable, x, x_new)
-        new_reason = jnp.select(
-            [unstable, (vratio < p.volume_ratio) & (ratio < p.sheet_area_ratio),
-             ratio < p.area_ratio,
-             (ratio > p.stall_ratio * prev_ratio) & (it >= 3)],
-            [4, 1, 2, 5], 0)
-        stop_now = ~done & (new_reason > 0)
-        reason = jnp.where(stop_now, new_reason, reason)
-        active = ~done
-        it = it + jnp.where(active & ~unstable, 1, 0)
-        # Weight updates: W_L ← s_L·W_L (capped), W_H,i ← W_H⁰·√(A⁰/A) (capped).
-        wl_next = jnp.where(done, wl, jnp.minimum(wl * p.sl, wl_init * C.WL_CAP_FACTOR))
-        area_safe = jnp.maximum(area, area0 / C.WH_CAP**2 + C.TINY)
-        growth = (jnp.where(vmask, area0, 1.0) / area_safe) ** p.wh_exponent
-        # A point with no triangle around it (a degenerate cloud neighbourhood) has no area to
-        # follow: it keeps W_H⁰.
-        growth = jnp.where(area0 > C.TINY, growth, 1.0)
-        if sdf_scale is not None:
-            # Seed eq. 10: W_H,i / (SDFnorm_i (1 − bias) + bias); sdf_scale holds SDFnorm_i.
-            growth = growth / (sdf_scale * (1.0 - p.sdf_bias) + p.sdf_bias)
-        wh_new = jnp.minimum(p.wh0 * growth, C.WH_CAP)
-        wh_next = jnp.where(done, wh, jnp.where(vmask, wh_new, p.wh0))
-        done = done | stop_now
-        out = History(active, jnp.where(active, ratio, jnp.nan * 0), jnp.where(active, vratio, 0.0),
-                      jnp.where(active, info.iterations, 0), jnp.where(active, info.residual, 0.0))
-        prev = jnp.where(active, ratio, prev_ratio)
-        return (x_next, wl_next, wh_next, done, reason, it, prev), out
+            jnp.all(s.done), lambda: skipped,
+            lambda: jax.vmap(solve_one, in_axes=(0, 0, g, g, 0))(s, frame, nb, hierarchy,
+                                                                 centres))
+        return jax.vmap(_advance, in_axes=(0, 0, 0, 0) + shared + (None, 0))(
+            s, frame, x_new, info, nb, faces, face_mask, closed, p, sdf_scale)
 
-    carry0 = (x0, wl, wh, jnp.bool_(False), jnp.int32(0), jnp.int32(0), jnp.asarray(1.0, x0.dtype))
-    (x, _, _, _, reason, it, _), hist = jax.lax.scan(body, carry0, None, length=p.max_iterations)
-    reason = jnp.where(reason == 0, 3, reason)
-    return x, it, reason, hist
+    s, hist = jax.lax.scan(body, state, None, length=p.max_iterations)
+    reason = jnp.where(s.reason == 0, 3, s.reason)
+    # History rows come out as (max_iterations, B); the result is per scan.
+    return s.x, s.it, reason, jax.tree_util.tree_map(lambda a: jnp.swapaxes(a, 0, 1), hist)
 
 
-_contract_jit = jax.jit(_contract)
+_contract_jit = jax.jit(_contract, static_argnames="scans_own_graph")
 
 
 def sdf_norm(sdf: np.ndarray) -> np.ndarray:
@@ -388,27 +451,67 @@ def size_bucket(n: int) -> int:
     return ((n + p - 1) // p) * p
 
 
-def _kernel_inputs(graph, p: ContractionParams, pad: bool):
-    """Host: the padded neighbourhoods, multigrid hierarchy (or None), faces, face mask,
-    closedness and padded size that the kernels take for ``graph``."""
-    n = graph.n
+def _kernel_inputs(graphs, p: ContractionParams, pad: bool):
+    """Host: what the kernel takes for ``graphs`` besides the positions.
+
+    One graph gives its padded neighbourhoods, multigrid hierarchy (or None), faces, face mask
+    and closedness; several graphs (scans with their own neighbourhoods) give the same arrays
+    padded to common sizes and stacked with a leading axis, and no hierarchy (their levels
+    differ: each scan's CG is then preconditioned by inner Jacobi-CG). Also returns the padded
+    vertex count.
+    """
+    n = max(g.n for g in graphs)
     n_pad = size_bucket(n) if pad else n
-    r_pad = max(4, -(-graph.ring.shape[1] // 4) * 4) if pad else graph.ring.shape[1]
-    nb = lap.from_graph(graph, n_pad, r_pad)
+    r = max(g.ring.shape[1] for g in graphs)
+    r_pad = max(4, -(-r // 4) * 4) if pad else r
+    o_pad = max(g.opposite.shape[2] for g in graphs)
+    nf = max(len(g.faces) for g in graphs)
+    f_pad = size_bucket(nf) if pad else nf
+    arrays = []
+    for graph in graphs:
+        nb = lap.from_graph(graph, n_pad, r_pad, o_pad)
+        faces = np.zeros((f_pad, 3), np.int32)
+        faces[: len(graph.faces)] = graph.faces
+        face_mask = np.zeros(f_pad, bool)
+        face_mask[: len(graph.faces)] = True
+        closed = bool(graph.report.get("closed", False))
+        arrays.append((nb, jnp.asarray(faces), jnp.asarray(face_mask), jnp.bool_(closed)))
     pre = p.preconditioner
     if pre == "auto":
-        pre = "multigrid" if n >= MULTIGRID_MIN_VERTICES else "jacobi"
+        pre = "multigrid" if n >= MULTIGRID_MIN_VERTICES and len(graphs) == 1 else "jacobi"
+    if len(graphs) > 1:
+        if pre == "multigrid":
+            raise ValueError("contract_batch: scans with their own neighbourhoods have no shared "
+                             "multigrid hierarchy; use preconditioner 'auto' or 'jacobi'.")
+        nb, faces, face_mask, closed = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *arrays)
+        return nb, None, faces, face_mask, closed, n_pad
+    nb, faces, face_mask, closed = arrays[0]
     hierarchy = (mg.build_hierarchy(np.asarray(nb.ring), np.asarray(nb.ring_mask),
                                     bucket=size_bucket if pad else None)
                  if pre == "multigrid" else None)
-    f = graph.faces
-    f_pad = size_bucket(len(f)) if pad else len(f)
-    faces = np.zeros((f_pad, 3), np.int32)
-    faces[: len(f)] = f
-    face_mask = np.zeros(f_pad, bool)
-    face_mask[: len(f)] = True
-    closed = bool(graph.report.get("closed", False))
-    return nb, hierarchy, jnp.asarray(faces), jnp.asarray(face_mask), jnp.bool_(closed), n_pad
+    return nb, hierarchy, faces, face_mask, closed, n_pad
+
+
+def _scan_inputs(graph, p: ContractionParams, n_pad: int, positions=None, centres=None,
+                 sdf=None):
+    """Host: one scan's padded start positions (n_pad, 3), centring targets (n_pad, 3) or None
+    and SDF scale (n_pad,) or None, in the graph's normalised frame."""
+    n = graph.n
+    x = graph.positions if positions is None else positions
+    x = jnp.zeros((n_pad, 3), dtype=jnp.asarray(x).dtype).at[:n].set(x)
+    c_pad = s_pad = None
+    if sdf is None and (p.sdf_weights or (p.centring and centres is None)):
+        from .sdf import graph_sdf
+
+        sdf = graph_sdf(graph)
+    if p.centring:
+        if centres is None:
+            centres = graph.positions + (0.5 * np.asarray(sdf) / graph.scale)[:, None] * \
+                graph.inward_normals()
+        c_pad = jnp.zeros((n_pad, 3), dtype=x.dtype).at[:n].set(centres)
+    if p.sdf_weights:
+        s_pad = jnp.ones(n_pad, dtype=x.dtype).at[:n].set(sdf_norm(np.asarray(sdf)))
+    return x, c_pad, s_pad
 
 
 def contract(graph, params: ContractionParams | None = None, *, positions=None, centres=None,
@@ -454,28 +557,17 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     """
     p = ContractionParams() if params is None else params
     n = graph.n
-    nb, hierarchy, faces, face_mask, closed, n_pad = _kernel_inputs(graph, p, pad)
-    x = graph.positions if positions is None else positions
-    x = jnp.zeros((n_pad, 3), dtype=jnp.asarray(x).dtype).at[:n].set(x)
-    c_pad = s_pad = None
-    if sdf is None and (p.sdf_weights or (p.centring and centres is None)):
-        from .sdf import graph_sdf
-
-        sdf = graph_sdf(graph)
-    if p.centring:
-        if centres is None:
-            centres = graph.positions + (0.5 * np.asarray(sdf) / graph.scale)[:, None] * \
-                graph.inward_normals()
-        c_pad = jnp.zeros((n_pad, 3), dtype=x.dtype).at[:n].set(centres)
-    if p.sdf_weights:
-        s_pad = jnp.ones(n_pad, dtype=x.dtype).at[:n].set(sdf_norm(np.asarray(sdf)))
+    nb, hierarchy, faces, face_mask, closed, n_pad = _kernel_inputs([graph], p, pad)
+    x, c_pad, s_pad = _scan_inputs(graph, p, n_pad, positions, centres, sdf)
     fn = _contract_jit if jit else _contract
+    args = (x[None], nb, faces, face_mask, closed, p, hierarchy,
+            None if c_pad is None else c_pad[None], None if s_pad is None else s_pad[None])
     if not jit:
         with jax.disable_jit():
-            xs, it, reason, hist = fn(x, nb, faces, face_mask, closed, p, hierarchy, c_pad,
-                                      s_pad)
+            out = fn(*args)
     else:
-        xs, it, reason, hist = fn(x, nb, faces, face_mask, closed, p, hierarchy, c_pad, s_pad)
+        out = fn(*args)
+    xs, it, reason, hist = jax.tree_util.tree_map(lambda a: a[0], out)
     xs = xs[:n]
     result = ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
     sv = np.linalg.svd(graph.positions - graph.positions.mean(axis=0), compute_uv=False)
@@ -500,62 +592,116 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     return result
 
 
-_contract_batch_jit = jax.jit(jax.vmap(_contract, in_axes=(0,) + (None,) * 8))
+@functools.lru_cache(maxsize=16)
+def _sharded_contract(devices: tuple, scans_own_graph: bool):
+    """``_contract`` with its batch axis split over ``devices`` (a 1-D mesh, axis "scans"):
+    each device contracts its own scans with its own loops, so a device whose scans have
+    stopped does not wait on the others' solves."""
+    from jax.sharding import Mesh, PartitionSpec as P
+
+    mesh = Mesh(np.asarray(devices, dtype=object), ("scans",))
+    scans, shared = P("scans"), P()
+    graph = scans if scans_own_graph else shared
+    fn = functools.partial(_contract, scans_own_graph=scans_own_graph)
+    return jax.jit(jax.shard_map(
+        fn, mesh=mesh, in_specs=(scans, graph, graph, graph, graph, shared, shared, scans, scans),
+        out_specs=scans, check_vma=False))
 
 
-def contract_batch(graph, positions, params: ContractionParams | None = None, *,
-                   pad: bool = True) -> ContractionResult:
-    """Contract several poses of one mesh in one vmapped, compiled computation.
+def contract_batch(graph, positions=None, params: ContractionParams | None = None, *,
+                   sdf=None, pad: bool = True, devices=None):
+    """Contract several scans in one vmapped, compiled computation.
 
-    Poses of one figure share its connectivity, so they share the fixed neighbourhoods (and the
-    multigrid hierarchy) of ``graph``; only the positions differ. Each pose is normalised by
-    the graph's centre and scale (the contraction does not depend on translation).
+    Two kinds of batch:
+
+    - **Poses of one mesh** (``graph`` a MeshGraph, ``positions`` (B, N, 3)): poses share the
+      connectivity, so they share the fixed neighbourhoods and the multigrid hierarchy of
+      ``graph``; only the positions differ (:meth:`MeshGraph.posed`).
+    - **Scans with their own graphs** (``graph`` a sequence of MeshGraphs, ``positions`` None),
+      for instance point-cloud scans of different sizes: each keeps its own neighbourhoods,
+      padded with masks to a common size. Their CG is preconditioned by inner Jacobi-CG.
 
     Parameters
     ----------
-    graph : MeshGraph
-        Of one pose (the rest pose), loaded at full resolution.
-    positions : (B, N, 3) array
-        The input vertices of each pose, in the input's units and order (N = the number of
-        input vertices of ``graph``).
+    graph : MeshGraph or sequence of MeshGraph
+        The rest pose, loaded at full resolution or decimated; or one graph per scan.
+    positions : (B, N, 3) array, optional
+        With one graph: the input vertices of each pose, in the input's units and order.
     params : ContractionParams, optional
-        Without the SDF terms (their targets depend on each pose's own shape diameter).
+        The SDF terms use each scan's own shape diameter.
+    sdf : sequence of (n,) arrays, optional
+        Shape diameter per graph vertex of each scan (computed when needed and not given).
+    devices : sequence of jax.Device or "all", optional
+        Split the batch over these devices (``jax.sharding``: a 1-D mesh over the scans, shared
+        arrays replicated); each device contracts its share independently. The batch is padded
+        to a multiple of the device count by repeating its last scan, and the padding dropped.
+        Same result as without (to floating-point rounding).
 
     Returns
     -------
-    ContractionResult
-        Every field with a leading batch axis B: ``positions (B, n, 3)`` over the graph's
-        vertices, ``iterations (B,)``, ``reason (B,)``, history rows ``(B, max_iterations)``.
-        Equal to a loop of :func:`contract` over the poses to within floating-point rounding.
+    ContractionResult or list of ContractionResult
+        Poses: one result whose fields have a leading batch axis B (``positions (B, n, 3)`` in
+        the input's units, ``iterations (B,)``, ``reason (B,)``, history rows
+        ``(B, max_iterations)``). Scans with their own graphs: one result per scan. Either way
+        equal to a loop of :func:`contract` over the scans to within floating-point rounding
+        (scans with their own graphs: when :func:`contract` uses Jacobi-CG too).
     """
     from .errors import InputError
+    from .meshgraph import MeshGraph
 
     p = ContractionParams() if params is None else params
-    if p.centring or p.sdf_weights:
-        raise InputError("contract_batch: the SDF terms need each pose's own shape diameter; "
-                         "contract the poses one by one with jaxskel.contract, or turn wc and "
-                         "sdf_weights off.")
-    if graph.report.get("cloud"):
-        raise InputError("contract_batch takes a mesh in several poses; point-cloud scans do not "
-                         "share their points, so contract them one by one with jaxskel.contract.")
-    if "decimated_from" in graph.report:
-        raise InputError("contract_batch: the graph was decimated, so its vertices are not the "
-                         "input's; load it with max_vertices=None, or contract the poses one by "
-                         "one.")
-    pos = np.asarray(positions, dtype=np.float64)
-    n_in = len(graph.input_vertices)
-    if pos.ndim != 3 or pos.shape[1:] != (n_in, 3):
-        raise InputError(f"contract_batch: positions must have shape (B, {n_in}, 3), one row per "
-                         f"input vertex of each pose; got {pos.shape}.")
-    if not np.isfinite(pos).all():
-        raise InputError("contract_batch: positions contain NaN or inf.")
-    n = graph.n
-    rep = np.empty(n, dtype=np.int64)
-    rep[graph.vertex_of_input[::-1]] = np.arange(n_in)[::-1]  # first input vertex of each
-    x = (pos[:, rep] - graph.center) / graph.scale
-    nb, hierarchy, faces, face_mask, closed, n_pad = _kernel_inputs(graph, p, pad)
-    xb = jnp.zeros((len(x), n_pad, 3)).at[:, :n].set(x)
-    xs, it, reason, hist = _contract_batch_jit(xb, nb, faces, face_mask, closed, p, hierarchy,
-                                               None, None)
-    xs = xs[:, :n]
-    return ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
+    if isinstance(graph, MeshGraph):
+        if positions is None:
+            raise InputError("contract_batch: give the poses' positions (B, N, 3) with one "
+                             "graph, or a list of graphs (one per scan) without positions.")
+        pos = np.asarray(positions, dtype=np.float64)
+        n_in = len(graph.input_vertices)
+        if pos.ndim != 3 or pos.shape[1:] != (n_in, 3):
+            raise InputError(f"contract_batch: positions must have shape (B, {n_in}, 3), one "
+                             f"row per input vertex of each pose; got {pos.shape}.")
+        if len(pos) == 0:
+            raise InputError("contract_batch: positions holds no pose (B = 0).")
+        scans, shared = [graph.posed(x) for x in pos], True
+    else:
+        scans, shared = list(graph), False
+        if positions is not None:
+            raise InputError("contract_batch: with one graph per scan, positions come from the "
+                             "graphs; pass positions=None.")
+        if not scans or not all(isinstance(g, MeshGraph) for g in scans):
+            raise InputError("contract_batch: expected a MeshGraph with poses, or a non-empty "
+                             "list of MeshGraphs (jaxskel.load each scan).")
+    if sdf is not None and len(sdf) != len(scans):
+        raise InputError(f"contract_batch: sdf has {len(sdf)} entries for {len(scans)} scans.")
+    nb, hierarchy, faces, face_mask, closed, n_pad = _kernel_inputs(
+        scans[:1] if shared else scans, p, pad)
+    per_scan = [_scan_inputs(g, p, n_pad, sdf=None if sdf is None else sdf[b])
+                for b, g in enumerate(scans)]
+    x, c, s = (None if parts[0] is None else jnp.stack(parts) for parts in zip(*per_scan))
+    args = [x, nb, faces, face_mask, closed, p, hierarchy, c, s]
+    if devices is None:
+        xs, it, reason, hist = _contract_jit(*args, scans_own_graph=not shared)
+    else:
+        devs = tuple(jax.devices() if devices == "all" else devices)
+        if not devs:
+            raise InputError("contract_batch: devices is empty; give jax.devices() or 'all'.")
+        extra = -len(scans) % len(devs)
+        batched = (0, 7, 8) if shared else (0, 1, 2, 3, 4, 7, 8)
+
+        def grow(a):
+            return jnp.concatenate([a, jnp.repeat(a[-1:], extra, axis=0)])
+
+        for i in batched:
+            args[i] = jax.tree_util.tree_map(grow, args[i])
+        out = _sharded_contract(devs, not shared)(*args)
+        xs, it, reason, hist = jax.tree_util.tree_map(lambda a: a[: len(scans)], out)
+    if shared:
+        xs = xs[:, : graph.n]
+        scale = jnp.asarray(graph.scale)
+        centers = jnp.asarray(np.stack([g.center for g in scans]))[:, None]
+        return ContractionResult(xs * scale + centers, it, reason, hist, xs)
+    out = []
+    for b, g in enumerate(scans):
+        xb = xs[b, : g.n]
+        out.append(ContractionResult(xb * g.scale + jnp.asarray(g.center), it[b], reason[b],
+                                     jax.tree_util.tree_map(lambda a, b=b: a[b], hist), xb))
+    return out

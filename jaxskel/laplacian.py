@@ -34,24 +34,27 @@ class Neighbourhoods(NamedTuple):
     vertex_mask: jax.Array
 
 
-def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None) -> Neighbourhoods:
-    """Host: the kernel arrays of a :class:`~jaxskel.meshgraph.MeshGraph`, padded.
+def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None,
+               p_pad: int | None = None) -> Neighbourhoods:
+    """Host: the kernel arrays of a :class:`~jaxskel.meshgraph.MeshGraph`, padded to
+    ``n_pad`` rows, ``r_pad`` slots and ``p_pad`` opposite vertices per slot.
 
     Padding rows (``n ≤ i < n_pad``) and slots are masked out and point at their own row.
     """
     n, R = graph.ring.shape
-    P = graph.opposite.shape[2]
     n_pad = n if n_pad is None else n_pad
     r_pad = R if r_pad is None else r_pad
+    P = graph.opposite.shape[2] if p_pad is None else p_pad
     ring = np.repeat(np.arange(n_pad, dtype=np.int32)[:, None], r_pad, axis=1)
     ring[:n, :R] = graph.ring
     ring_mask = np.zeros((n_pad, r_pad), bool)
     ring_mask[:n, :R] = graph.ring_mask
     opposite = np.broadcast_to(np.arange(n_pad, dtype=np.int32)[:, None, None],
                                (n_pad, r_pad, P)).copy()
-    opposite[:n, :R] = graph.opposite
+    p0 = graph.opposite.shape[2]
+    opposite[:n, :R, :p0] = graph.opposite
     opposite_mask = np.zeros((n_pad, r_pad, P), bool)
-    opposite_mask[:n, :R] = graph.opposite_mask
+    opposite_mask[:n, :R, :p0] = graph.opposite_mask
     bias = np.zeros((n_pad, r_pad))
     bias[:n, :R] = graph.ring_bias
     vmask = np.zeros(n_pad, bool)

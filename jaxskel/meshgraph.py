@@ -12,7 +12,7 @@ between components have no opposites and a constant ``ring_bias``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -144,6 +144,37 @@ class MeshGraph:
         j = self.ring[self.ring_mask].astype(np.int64)
         keep = i < j
         return np.stack([i[keep], j[keep]], axis=1)
+
+
+    def posed(self, input_vertices) -> MeshGraph:
+        """The same graph in another pose of the input (same connectivity, same vertex order).
+
+        Parameters
+        ----------
+        input_vertices : (N, 3) array
+            The pose's vertices in the input's units, one per input vertex.
+
+        Returns
+        -------
+        MeshGraph
+            Same neighbourhoods and faces; each graph vertex moves with its input vertex (a
+            decimated graph's vertex with the input vertex nearest to it in this pose). The
+            pose keeps this graph's scale, centred on its own mean.
+        """
+        pose = np.asarray(input_vertices, dtype=np.float64)
+        if self.report.get("cloud"):
+            raise InputError("MeshGraph.posed: a point cloud's points have no correspondence "
+                             "between scans; load each scan on its own.")
+        if pose.shape != self.input_vertices.shape:
+            raise InputError(f"MeshGraph.posed: the pose must have one row per input vertex, "
+                             f"shape {self.input_vertices.shape}; got {pose.shape}.")
+        if not np.isfinite(pose).all():
+            raise InputError("MeshGraph.posed: the pose contains NaN or inf.")
+        _, rep = cKDTree(self.input_vertices).query(self.vertices)
+        moved = self.vertices + (pose[rep] - self.input_vertices[rep])
+        center = moved.mean(axis=0)
+        return replace(self, positions=(moved - center) / self.scale, center=center,
+                       input_vertices=pose)
 
 
 def _weld(vertices: np.ndarray, tol: float) -> np.ndarray:

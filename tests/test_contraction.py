@@ -211,30 +211,3 @@ def test_sdf_weights_hold_thin_parts():
     move_held = np.linalg.norm(held - g.positions, axis=1)
     assert np.isfinite(held).all()
     assert np.median(move_held[thin]) < np.median(move[thin])
-
-
-def test_contract_batch_equals_a_loop_over_poses():
-    f = jaxskel.shapes.y_shape()
-    g = jaxskel.load((f.vertices, f.faces))
-    rng = np.random.default_rng(0)
-    from scipy.spatial.transform import Rotation
-
-    poses = [f.vertices]
-    for _ in range(2):  # a rigid motion plus a small smooth bend
-        rot = Rotation.random(random_state=rng).as_matrix()
-        bend = 0.05 * np.sin(2.0 * f.vertices[:, [1, 2, 0]])
-        poses.append((f.vertices + bend) @ rot.T + rng.normal(size=3))
-    poses = np.stack(poses)
-    p = jaxskel.ContractionParams(max_iterations=4)
-    batch = jaxskel.contract_batch(g, poses, p)
-    assert batch.positions.shape == (3, g.n, 3)
-    for b in range(3):
-        x0 = (poses[b][:g.n] - g.center) / g.scale  # no welding on this figure
-        one = jaxskel.contract(g, p, positions=x0)
-        np.testing.assert_allclose(np.asarray(batch.positions[b]), np.asarray(one.positions),
-                                   atol=1e-9 * g.scale)
-        assert int(batch.iterations[b]) == int(one.iterations)
-    with pytest.raises(jaxskel.InputError, match="shape"):
-        jaxskel.contract_batch(g, poses[:, :10], p)
-    with pytest.raises(jaxskel.InputError, match="SDF"):
-        jaxskel.contract_batch(g, poses, jaxskel.ContractionParams.with_sdf())

@@ -1,0 +1,132 @@
+"""Batches of scans: poses of one mesh, point-cloud scans of different sizes, sharding."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+import jaxskel
+from jaxskel import InputError, shapes
+
+
+@pytest.fixture(scope="module")
+def y_poses():
+    """The Y figure and three poses: itself, and two rigid motions of small smooth bends."""
+    f = shapes.y_shape(resolution=30)
+    rng = np.random.default_rng(0)
+    poses = [f.vertices]
+    for _ in range(2):
+        rot = Rotation.random(random_state=rng).as_matrix()
+        bend = 0.05 * np.sin(2.0 * f.vertices[:, [1, 2, 0]])
+        poses.append((f.vertices + bend) @ rot.T + rng.normal(size=3))
+    return f, jaxskel.load((f.vertices, f.faces)), np.stack(poses)
+
+
+def _assert_equal_to_a_loop(batch, results, scale):
+    for b, one in enumerate(results):
+        np.testing.assert_allclose(np.asarray(batch.positions[b]), np.asarray(one.positions),
+                                   atol=1e-9 * scale)
+        assert int(batch.iterations[b]) == int(one.iterations)
+        assert int(batch.reason[b]) == int(one.reason)
+
+
+def test_poses_equal_a_loop_over_poses(y_poses):
+    f, g, poses = y_poses
+    p = jaxskel.ContractionParams(max_iterations=4)
+    batch = jaxskel.contract_batch(g, poses, p)
+    assert batch.positions.shape == (3, g.n, 3)
+    assert batch.history.active.shape == (3, 4)
+    _assert_equal_to_a_loop(batch, [jaxskel.contract(g.posed(x), p) for x in poses], g.scale)
+    # The first pose is the graph itself.
+    np.testing.assert_allclose(np.asarray(batch.positions[0]),
+                               np.asarray(jaxskel.contract(g, p).positions), atol=1e-9 * g.scale)
+
+
+def test_poses_with_the_sdf_terms_use_each_poses_own_shape_diameter(y_poses):
+    f, g, poses = y_poses
+    p = jaxskel.ContractionParams.with_sdf().replace(max_iterations=2)
+    batch = jaxskel.contract_batch(g, poses[:2], p)
+    loop = [jaxskel.contract(g.posed(x), p) for x in poses[:2]]
+    _assert_equal_to_a_loop(batch, loop, g.scale)
+
+
+def test_a_posed_graph_moves_with_its_input_vertices(y_poses):
+    f, g, poses = y_poses
+    gp = g.posed(poses[1])
+    np.testing.assert_allclose(gp.vertices, poses[1][:g.n], atol=1e-12)  # no welding here
+    np.testing.assert_array_equal(gp.ring, g.ring)
+    assert gp.scale == g.scale
+    np.testing.assert_allclose(gp.positions.mean(axis=0), 0.0, atol=1e-12)
+
+
+def test_point_cloud_scans_of_different_sizes_are_padded(rng):
+    f = shapes.cylinder()
+    mesh = trimesh.Trimesh(f.vertices, f.faces)
+    graphs = []
+    for n, seed in ((900, 0), (1300, 1), (1100, 2)):
+        pts, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
+        graphs.append(jaxskel.load(pts @ Rotation.random(random_state=rng).as_matrix().T))
+    assert len({g.n for g in graphs}) == 3
+    p = jaxskel.ContractionParams(max_iterations=4, preconditioner="jacobi")
+    batch = jaxskel.contract_batch(graphs, params=p)
+    assert [r.positions.shape for r in batch] == [(g.n, 3) for g in graphs]
+    for g, r in zip(graphs, batch):
+        one = jaxskel.contract(g, p)
+        np.testing.assert_allclose(np.asarray(r.positions), np.asarray(one.positions),
+                                   atol=1e-9 * g.scale)
+        assert int(r.iterations) == int(one.iterations)
+
+
+def test_bad_batches_are_refused(y_poses):
+    f, g, poses = y_poses
+    p = jaxskel.ContractionParams(max_iterations=2)
+    with pytest.raises(InputError, match="shape"):
+        jaxskel.contract_batch(g, poses[:, :10], p)
+    with pytest.raises(InputError, match="no pose"):
+        jaxskel.contract_batch(g, poses[:0], p)
+    with pytest.raises(InputError, match="positions"):
+        jaxskel.contract_batch(g, None, p)
+    with pytest.raises(InputError, match="positions=None"):
+        jaxskel.contract_batch([g, g], poses, p)
+    with pytest.raises(InputError, match="list of MeshGraphs"):
+        jaxskel.contract_batch([], params=p)
+    with pytest.raises(InputError, match="NaN"):
+        jaxskel.contract_batch(g, np.where(np.arange(3)[:, None, None] == 1, np.nan, poses), p)
+    with pytest.raises(InputError, match="sdf"):
+        jaxskel.contract_batch(g, poses, p, sdf=[np.ones(g.n)])
+    with pytest.raises(InputError, match="devices"):
+        jaxskel.contract_batch(g, poses, p, devices=[])
+    cloud = jaxskel.load(shapes.cylinder().vertices[::3])
+    with pytest.raises(InputError, match="correspondence"):
+        cloud.posed(cloud.input_vertices)
+
+
+def test_sharded_batch_equals_the_unsharded_one():
+    """Two CPU devices (a fresh process: the device count is fixed when JAX starts)."""
+    script = textwrap.dedent("""
+        import jax, numpy as np, jaxskel
+        assert jax.device_count() == 2, jax.devices()
+        f = jaxskel.shapes.y_shape(resolution=30)
+        g = jaxskel.load((f.vertices, f.faces))
+        poses = np.stack([f.vertices + 0.05 * np.sin(2 * f.vertices[:, [1, 2, 0]] + b)
+                          for b in range(3)])  # 3 scans on 2 devices: one padding scan
+        p = jaxskel.ContractionParams(max_iterations=4)
+        a = jaxskel.contract_batch(g, poses, p)
+        b = jaxskel.contract_batch(g, poses, p, devices=jax.devices())
+        assert b.positions.shape == a.positions.shape
+        np.testing.assert_allclose(np.asarray(b.positions), np.asarray(a.positions),
+                                   atol=1e-9 * g.scale)
+        np.testing.assert_array_equal(np.asarray(b.iterations), np.asarray(a.iterations))
+        print("sharded ok")
+    """)
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "sharded ok" in out.stdout
