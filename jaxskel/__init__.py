@@ -37,6 +37,7 @@ from .errors import InputError as InputError  # noqa: E402
 from .meshgraph import MeshGraph as MeshGraph  # noqa: E402
 from .meshgraph import load as load  # noqa: E402
 from .pipeline import skeletonize as skeletonize  # noqa: E402
+from .pipeline import skeletonize_batch as skeletonize_batch  # noqa: E402
 from .preview import render as render  # noqa: E402
 from .preview import save_preview as save_preview  # noqa: E402
 from .rig import Rig as Rig  # noqa: E402
@@ -44,5 +45,6 @@ from .rig import rig as rig  # noqa: E402
 from .rig import skin_weights as skin_weights  # noqa: E402
 from .sdf import shape_diameter as shape_diameter  # noqa: E402
 from .skeleton import Skeleton as Skeleton  # noqa: E402
+from .tune import tune as tune  # noqa: E402
 
 __version__ = "0.1.0"

@@ -452,6 +452,13 @@ def size_bucket(n: int) -> int:
 
 
 def _kernel_inputs(graphs, p: ContractionParams, pad: bool):
+    # Host set-up: concrete arrays even when the caller is being traced (jax.jit of a loss over
+    # contractions), so that the multigrid hierarchy can be built from them in numpy.
+    with jax.ensure_compile_time_eval():
+        return _kernel_arrays(graphs, p, pad)
+
+
+def _kernel_arrays(graphs, p: ContractionParams, pad: bool):
     """Host: what the kernel takes for ``graphs`` besides the positions.
 
     One graph gives its padded neighbourhoods, multigrid hierarchy (or None), faces, face mask
@@ -592,6 +599,43 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     return result
 
 
+class KernelInputs(NamedTuple):
+    """The arrays the compiled contraction of a batch takes (a pytree; see
+    :func:`batch_inputs`): start positions ``x`` (B, n_pad, 3), neighbourhoods, faces, face
+    mask and closedness (shared, or stacked with a leading B axis), multigrid hierarchy or
+    None, centring targets (B, n_pad, 3) or None, SDF scale (B, n_pad) or None."""
+
+    x: jax.Array
+    nb: lap.Neighbourhoods
+    faces: jax.Array
+    face_mask: jax.Array
+    closed: jax.Array
+    hierarchy: object
+    centres: jax.Array | None
+    sdf_scale: jax.Array | None
+
+
+def batch_inputs(scans, params: ContractionParams, *, sdf=None, pad: bool = True,
+                 shared: bool = False) -> KernelInputs:
+    """Host: the kernel's inputs for a batch of graphs. With ``shared``, the scans are poses
+    of one graph (the first one's neighbourhoods serve all); otherwise each keeps its own,
+    padded to common sizes."""
+    nb, hierarchy, faces, face_mask, closed, n_pad = _kernel_inputs(
+        scans[:1] if shared else scans, params, pad)
+    per_scan = [_scan_inputs(g, params, n_pad, sdf=None if sdf is None else sdf[b])
+                for b, g in enumerate(scans)]
+    x, c, s = (None if parts[0] is None else jnp.stack(parts) for parts in zip(*per_scan))
+    return KernelInputs(x, nb, faces, face_mask, closed, hierarchy, c, s)
+
+
+def contract_inputs(k: KernelInputs, params: ContractionParams, *, shared: bool = False):
+    """The contraction of prepared inputs, traceable (for ``jax.jit`` of a loss over it, with
+    the inputs as arguments rather than constants). Returns the normalised positions
+    (B, n_pad, 3), iterations (B,), reasons (B,) and History rows (B, max_iterations)."""
+    return _contract(k.x, k.nb, k.faces, k.face_mask, k.closed, params, k.hierarchy, k.centres,
+                     k.sdf_scale, scans_own_graph=not shared)
+
+
 @functools.lru_cache(maxsize=16)
 def _sharded_contract(devices: tuple, scans_own_graph: bool):
     """``_contract`` with its batch axis split over ``devices`` (a 1-D mesh, axis "scans"):
@@ -672,12 +716,8 @@ def contract_batch(graph, positions=None, params: ContractionParams | None = Non
                              "list of MeshGraphs (jaxskel.load each scan).")
     if sdf is not None and len(sdf) != len(scans):
         raise InputError(f"contract_batch: sdf has {len(sdf)} entries for {len(scans)} scans.")
-    nb, hierarchy, faces, face_mask, closed, n_pad = _kernel_inputs(
-        scans[:1] if shared else scans, p, pad)
-    per_scan = [_scan_inputs(g, p, n_pad, sdf=None if sdf is None else sdf[b])
-                for b, g in enumerate(scans)]
-    x, c, s = (None if parts[0] is None else jnp.stack(parts) for parts in zip(*per_scan))
-    args = [x, nb, faces, face_mask, closed, p, hierarchy, c, s]
+    k = batch_inputs(scans, p, sdf=sdf, pad=pad, shared=shared)
+    args = [k.x, k.nb, k.faces, k.face_mask, k.closed, p, k.hierarchy, k.centres, k.sdf_scale]
     if devices is None:
         xs, it, reason, hist = _contract_jit(*args, scans_own_graph=not shared)
     else:

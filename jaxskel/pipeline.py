@@ -226,6 +226,30 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray, *, sdf=N
     return skel, info
 
 
+def _describe(graph: MeshGraph, say: Progress) -> None:
+    coarse = (f" (decimated from {graph.report['decimated_from']})"
+              if "decimated_from" in graph.report else "")
+    if graph.report.get("cloud"):
+        say(f"cloud: {graph.n} points (k = {graph.report['k']}, {graph.report['normals']} "
+            f"normals), {len(graph.faces)} local Delaunay triangles, "
+            f"{graph.report['components']} component(s)")
+    else:
+        say(f"graph: {graph.n} vertices{coarse}, {len(graph.faces)} faces, "
+            f"{graph.report['components']} component(s), {graph.report['bridges']} bridge(s)")
+
+
+def _shape_diameter(graph: MeshGraph, p: ContractionParams, say: Progress, timings: dict):
+    """The graph's SDF when an extension needs it, else None."""
+    if not p.uses_sdf:
+        return None
+    t = time.perf_counter()
+    sdf = graph_sdf(graph)
+    timings["sdf"] = time.perf_counter() - t
+    say(f"shape diameter: median {float(np.median(sdf)):.3g}, range "
+        f"{float(sdf.min()):.3g}–{float(sdf.max()):.3g} ({timings['sdf']:.2f} s)")
+    return sdf
+
+
 def skeletonize(source, params: ContractionParams | None = None, *, segments: bool = False,
                 quiet: bool = True, bridge: bool = True,
                 max_vertices: int | None = C.SKELETON_MAX_VERTICES, points="auto",
@@ -276,28 +300,20 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
     t0 = time.perf_counter()
     graph = load(source, bridge=bridge, max_vertices=max_vertices, points=points, k=k)
     timings["load"] = time.perf_counter() - t0
-    coarse = (f" (decimated from {graph.report['decimated_from']})"
-              if "decimated_from" in graph.report else "")
-    if graph.report.get("cloud"):
-        say(f"cloud: {graph.n} points (k = {graph.report['k']}, {graph.report['normals']} "
-            f"normals), {len(graph.faces)} local Delaunay triangles, "
-            f"{graph.report['components']} component(s)")
-    else:
-        say(f"graph: {graph.n} vertices{coarse}, {len(graph.faces)} faces, "
-            f"{graph.report['components']} component(s), {graph.report['bridges']} bridge(s)")
-
-    sdf = None
-    if p.uses_sdf:
-        t = time.perf_counter()
-        sdf = graph_sdf(graph)
-        timings["sdf"] = time.perf_counter() - t
-        say(f"shape diameter: median {float(np.median(sdf)):.3g}, range "
-            f"{float(sdf.min()):.3g}–{float(sdf.max()):.3g} ({timings['sdf']:.2f} s)")
+    _describe(graph, say)
+    sdf = _shape_diameter(graph, p, say, timings)
 
     t = time.perf_counter()
     result = contract(graph, p, sdf=sdf)
-    contracted = np.asarray(jax.block_until_ready(result.normalised))
+    jax.block_until_ready(result.normalised)
     timings["contract"] = time.perf_counter() - t
+    return _finish(graph, result, sdf, p, segments, reliable, say, timings, t0)
+
+
+def _finish(graph: MeshGraph, result, sdf, p: ContractionParams, segments: bool, reliable,
+            say: Progress, timings: dict, t0: float) -> Skeleton:
+    """From a finished contraction of ``graph`` to the Skeleton with its diagnostics."""
+    contracted = np.asarray(result.normalised)
     hist = result.history
     active = np.asarray(hist.active)
     for i in np.flatnonzero(active):
@@ -344,3 +360,91 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
         **info,
     }
     return skel.with_(params=p.to_dict(), timings=timings, diagnostics=diagnostics)
+
+
+def skeletonize_batch(sources, params: ContractionParams | None = None, *,
+                      segments: bool = False, quiet: bool = True, bridge: bool = True,
+                      max_vertices: int | None = C.SKELETON_MAX_VERTICES, points="auto",
+                      k: int | None = None, reliable: bool | None = None,
+                      devices=None) -> list[Skeleton]:
+    """Skeletons of several scans, contracted together by :func:`jaxskel.contract_batch`.
+
+    Scans that are one mesh in several poses (the same faces and vertex count, each a closed
+    manifold) share one graph: its neighbourhoods, multigrid hierarchy and, when decimated,
+    its decimation (each pose moves the graph through :meth:`MeshGraph.posed`). Any other
+    scans (point clouds, meshes with different connectivity) are loaded one by one and padded
+    to a common size. Connectivity surgery then runs per scan on the host.
+
+    Parameters
+    ----------
+    sources : sequence
+        Anything :func:`jaxskel.load` reads, one per scan.
+    params, segments, quiet, bridge, max_vertices, points, k, reliable
+        As for :func:`jaxskel.skeletonize`.
+    devices : sequence of jax.Device or "all", optional
+        Split the batch over devices (see :func:`jaxskel.contract_batch`).
+
+    Returns
+    -------
+    list of Skeleton
+        One per scan, in order; ``vertex_node`` covers each scan's input vertices, and
+        ``diagnostics["batch"]`` says how the batch was formed.
+    """
+    from .contraction import contract_batch
+    from .errors import InputError
+    from .io import read
+
+    say = Progress(quiet)
+    p = ContractionParams() if params is None else params
+    sources = list(sources)
+    if not sources:
+        raise InputError("jaxskel.skeletonize_batch: no scans given.")
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    load_kw = dict(bridge=bridge, max_vertices=max_vertices, points=points, k=k)
+    items = [s if isinstance(s, MeshGraph) else read(s, "jaxskel.skeletonize_batch")
+             for s in sources]
+    meshes = [it for it in items if isinstance(it, tuple) and it[0] == "mesh"]
+    graph = None
+    if len(meshes) == len(items) and all(
+            m[1].shape == meshes[0][1].shape and np.array_equal(m[2], meshes[0][2])
+            for m in meshes):
+        graph = load((meshes[0][1], meshes[0][2]), **load_kw)
+        if graph.report.get("cloud"):
+            graph = None  # not a closed manifold: the point path has no shared neighbourhoods
+    if graph is not None:
+        scans = [graph.posed(m[1]) for m in meshes]
+        kind = "poses"
+    else:
+        scans = [it if isinstance(it, MeshGraph) else
+                 load((it[1], it[2]) if it[0] == "mesh" else it[1], **load_kw)
+                 for it in items]
+        kind = "scans"
+    timings["load"] = time.perf_counter() - t0
+    say(f"batch of {len(scans)} {kind}" + (" sharing one graph" if kind == "poses" else ""))
+    for g in scans[:1] if kind == "poses" else scans:
+        _describe(g, say)
+    sdfs = [_shape_diameter(g, p, say, timings) for g in scans] if p.uses_sdf else None
+
+    t = time.perf_counter()
+    if kind == "poses":
+        batch = contract_batch(graph, np.stack([m[1] for m in meshes]), p, sdf=sdfs,
+                               devices=devices)
+        results = [jax.tree_util.tree_map(lambda a, b=b: a[b], batch) for b in range(len(scans))]
+    else:
+        results = contract_batch(scans, params=p, sdf=sdfs, devices=devices)
+    jax.block_until_ready([r.normalised for r in results])
+    timings["contract"] = time.perf_counter() - t
+    say(f"batch contracted in {timings['contract']:.2f} s")
+    out = []
+    for b, (g, r) in enumerate(zip(scans, results)):
+        own = dict(timings, contract=timings["contract"] / len(scans))
+        # Each scan's total: its share of the batch's loading and contraction, plus its own
+        # surgery.
+        share = (timings["load"] + timings["contract"]) / len(scans)
+        skel = _finish(g, r, None if sdfs is None else sdfs[b], p, segments, reliable, say,
+                       own, time.perf_counter() - share)
+        out.append(skel.with_(diagnostics={**skel.diagnostics, "batch": {
+            "kind": kind, "size": len(scans), "index": b,
+            "contract_seconds": timings["contract"]}}))
+    return out

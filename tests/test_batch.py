@@ -130,3 +130,34 @@ def test_sharded_batch_equals_the_unsharded_one():
                          text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "sharded ok" in out.stdout
+
+
+def test_skeletonize_batch_of_poses_follows_each_pose(y_poses):
+    f, g, poses = y_poses
+    rot = Rotation.from_euler("xyz", [0.3, -0.5, 1.1]).as_matrix()
+    moved = f.vertices @ rot.T + [2.0, -1.0, 0.5]
+    skels = jaxskel.skeletonize_batch([(f.vertices, f.faces), (moved, f.faces)])
+    alone = jaxskel.skeletonize((f.vertices, f.faces))
+    assert [s.diagnostics["batch"]["kind"] for s in skels] == ["poses", "poses"]
+    for s in skels:
+        assert len(s.vertex_node) == len(f.vertices)
+        assert s.cycle_rank == alone.cycle_rank == 0
+        assert len(s.leaves) == len(alone.leaves) == 3
+    # A rigid motion moves the skeleton with it.
+    np.testing.assert_allclose(skels[0].nodes @ rot.T + [2.0, -1.0, 0.5], skels[1].nodes,
+                               atol=1e-6 * g.diagonal)
+    np.testing.assert_array_equal(skels[0].vertex_node, skels[1].vertex_node)
+
+
+def test_skeletonize_batch_of_point_clouds(rng):
+    f = shapes.y_shape(resolution=30)
+    mesh = trimesh.Trimesh(f.vertices, f.faces)
+    clouds = [trimesh.sample.sample_surface(mesh, n, seed=s)[0]
+              for n, s in ((2500, 0), (3000, 1))]
+    skels = jaxskel.skeletonize_batch(clouds)
+    assert [s.diagnostics["batch"]["kind"] for s in skels] == ["scans", "scans"]
+    for pts, s in zip(clouds, skels):
+        assert len(s.vertex_node) == len(pts)
+        assert s.cycle_rank == 0 and len(s.leaves) == 3
+    with pytest.raises(InputError, match="no scans"):
+        jaxskel.skeletonize_batch([])
