@@ -8,11 +8,15 @@ Two pose sets, each contracted both ways in one run:
 - ``quadruped``: the generated quadruped (5,314 graph vertices), eight poses, each a smooth
   bend and a random rigid motion (always available).
 
-The loop contracts each pose's graph (:meth:`jaxskel.MeshGraph.posed`, the same connectivity) with
-:func:`jaxskel.contract`; the batch contracts all of them in one call. Warm timings: one call of
-each compiles first. Also checks that batch and loop agree.
+Contraction: the loop contracts each pose's graph (:meth:`jaxskel.MeshGraph.posed`, the same
+connectivity) with :func:`jaxskel.contract`; the batch contracts all of them in one
+:func:`jaxskel.contract_batch` call, and, when JAX sees several devices (for instance
+``XLA_FLAGS=--xla_force_host_platform_device_count=2`` on a CPU), also sharded over them. Whole
+pipeline: a loop of :func:`jaxskel.skeletonize` over the pose meshes against one
+:func:`jaxskel.skeletonize_batch`. Warm timings: one call of each compiles first. Also checks
+that batch and loop agree.
 
-    python benchmarks/batch_speed.py [--poses 8] [--sets crane quadruped]
+    python benchmarks/batch_speed.py [--poses 8] [--sets crane quadruped] [--no-skeletons]
 """
 
 from __future__ import annotations
@@ -50,42 +54,59 @@ def quadruped_poses(count: int, rng):
     return (f.vertices, f.faces), np.stack(poses)
 
 
-def run(name, mesh, poses, p):
+def timed(fn):
+    t = time.perf_counter()
+    out = jax.block_until_ready(fn())
+    return out, time.perf_counter() - t
+
+
+def run(name, mesh, poses, p, skeletons: bool):
     g = jaxskel.load(mesh, max_vertices=None)
     graphs = [g.posed(x) for x in poses]
-
-    def loop():
-        return [jaxskel.contract(gp, p) for gp in graphs]
-
-    def batch():
-        return jaxskel.contract_batch(g, poses, p)
-
-    def timed(fn):
-        t = time.perf_counter()
-        out = jax.block_until_ready(fn())
-        return out, time.perf_counter() - t
-
-    timed(loop)
-    timed(batch)
-    one, t_loop = timed(loop)
-    many, t_batch = timed(batch)
-    err = max(float(np.abs(np.asarray(many.positions[b]) - np.asarray(r.positions)).max())
-              for b, r in enumerate(one)) / g.diagonal
-    its = [int(r.iterations) for r in one]
-    print(f"| {name} | {len(poses)} × {g.n} | {t_loop:.2f} | {t_batch:.2f} | "
-          f"{t_loop / t_batch:.2f} | {its} | {np.asarray(many.iterations).tolist()} | "
-          f"{err:.1e} |", flush=True)
+    ways = {"loop": lambda: [jaxskel.contract(gp, p) for gp in graphs],
+            "batch": lambda: jaxskel.contract_batch(g, poses, p)}
+    if jax.device_count() > 1:
+        ways["sharded"] = lambda: jaxskel.contract_batch(g, poses, p, devices="all")
+    for fn in ways.values():
+        timed(fn)  # compile
+    out, secs = {}, {}
+    for way, fn in ways.items():
+        out[way], secs[way] = timed(fn)
+    one = out["loop"]
+    for way in ways:
+        if way == "loop":
+            continue
+        many = out[way]
+        err = max(float(np.abs(np.asarray(many.positions[b]) - np.asarray(r.positions)).max())
+                  for b, r in enumerate(one)) / g.diagonal
+        print(f"| {name} | contract_{way} | {len(poses)} × {g.n} | {secs['loop']:.2f} | "
+              f"{secs[way]:.2f} | {secs['loop'] / secs[way]:.2f} | "
+              f"{[int(r.iterations) for r in one]} | {err:.1e} |", flush=True)
+    if not skeletons:
+        return
+    sources = [(x, mesh[1]) for x in poses]
+    jaxskel.skeletonize(sources[0])
+    jaxskel.skeletonize_batch(sources)
+    loop, t_loop = timed(lambda: [jaxskel.skeletonize(s) for s in sources])
+    batch, t_batch = timed(lambda: jaxskel.skeletonize_batch(sources))
+    same = sum(len(a.leaves) == len(b.leaves) and a.cycle_rank == b.cycle_rank
+               for a, b in zip(loop, batch, strict=True))
+    print(f"| {name} | skeletonize_batch | {len(poses)} × {len(mesh[0])} input | {t_loop:.2f} | "
+          f"{t_batch:.2f} | {t_loop / t_batch:.2f} | leaves and cycle rank equal on "
+          f"{same}/{len(poses)} | |", flush=True)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--poses", type=int, default=8)
     ap.add_argument("--sets", nargs="+", default=["crane", "quadruped"])
+    ap.add_argument("--no-skeletons", action="store_true",
+                    help="time contract_batch only, not skeletonize_batch")
     args = ap.parse_args(argv)
     p = jaxskel.ContractionParams()
     print(f"# {platform.machine()}, {jax.device_count()} device(s) {jax.devices()[0].platform}")
-    print("| set | scans × vertices | loop (s) | batch (s) | loop / batch | iterations, loop | "
-          "iterations, batch | max difference / diagonal |")
+    print("| set | batch | scans × vertices | loop (s) | batch (s) | loop / batch | "
+          "iterations per scan | max difference / diagonal |")
     print("|---|---|---|---|---|---|---|---|")
     for name in args.sets:
         rng = np.random.default_rng(0)
@@ -96,7 +117,7 @@ def main(argv=None) -> int:
             mesh, poses = crane_poses(args.poses, rng)
         else:
             mesh, poses = quadruped_poses(args.poses, rng)
-        run(name, mesh, poses, p)
+        run(name, mesh, poses, p, not args.no_skeletons)
         jax.clear_caches()
     return 0
 

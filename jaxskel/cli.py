@@ -49,6 +49,15 @@ def _parser() -> argparse.ArgumentParser:
                      help="local grouping distance from the SDF in simplification")
     sk.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
 
+    bt = sub.add_parser("batch", help="skeletonize several scans (poses of one mesh, or clouds) "
+                                      "as one batch")
+    bt.add_argument("inputs", nargs="+", help="meshes or point clouds, one per scan")
+    bt.add_argument("-o", "--output-dir", required=True,
+                    help="folder for one skeleton JSON (and OBJ) per scan, named after it")
+    bt.add_argument("--preview", action="store_true", help="also write a PNG per scan")
+    bt.add_argument("--sdf", action="store_true", help="all three SDF extensions")
+    bt.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+
     rg = sub.add_parser("rig", help="bind a mesh to its skeleton: joints, hierarchy, skin weights")
     rg.add_argument("input", help="mesh or point cloud")
     rg.add_argument("-o", "--output", required=True,
@@ -104,6 +113,30 @@ def _rig(args) -> int:
     return 0
 
 
+def _batch(args) -> int:
+    import jaxskel
+    from jaxskel.io import read
+
+    names = [Path(p).stem for p in args.inputs]
+    if len(set(names)) != len(names):
+        raise jaxskel.InputError("jaxskel batch: two inputs share a file name; the outputs are "
+                                 "named after the inputs, so rename one.")
+    params = jaxskel.ContractionParams.with_sdf() if args.sdf else None
+    skels = jaxskel.skeletonize_batch(args.inputs, params, quiet=args.quiet)
+    out = Path(args.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for path, name, skel in zip(args.inputs, names, skels, strict=True):
+        item = read(path, "jaxskel batch")
+        vertices, faces = item[1], item[2]
+        if item[0] == "points" and args.preview:
+            # A cloud's preview draws its triangulation D.
+            g = jaxskel.load(path)
+            vertices, faces = g.vertices, g.faces
+        _write(skel, vertices, faces, out / f"{name}.json", out / f"{name}.obj",
+               out / f"{name}.png" if args.preview else None)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     import jaxskel
@@ -122,6 +155,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "rig":
             return _rig(args)
+        if args.command == "batch":
+            return _batch(args)
         from jaxskel.constants import SKELETON_MAX_VERTICES
 
         cap = SKELETON_MAX_VERTICES if args.max_vertices is None else args.max_vertices

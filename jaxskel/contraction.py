@@ -5,7 +5,9 @@ equations ``(Lᵀ W_L² L + W_H²) V′ = W_H² V`` with matrix-free preconditio
 ``V``; ``L`` is the cotangent Laplacian of the *current* positions over fixed neighbourhoods.
 Then ``W_L ← s_L W_L`` and ``W_H,i ← W_H,i⁰ √(A⁰ᵢ / Aᵢ)``. The outer loop is one ``lax.scan``
 with a fixed maximum; iterations after the stop skip their solve (``lax.cond``), so reverse-mode
-differentiation works through it and a stop after 4 of 8 iterations costs 4 solves, not 8.
+differentiation works through it and a stop after 4 of 8 iterations costs 4 solves, not 8. One
+scan is a batch of one: a batch of scans (:func:`contract_batch`) runs the same loop with its
+solves vmapped, skipped once every scan has stopped.
 The CG is preconditioned by ``P⁻²`` with ``P`` a second-order operator (see :func:`step`), each
 ``P⁻¹`` by aggregation multigrid (:mod:`jaxskel.multigrid`) or inner Jacobi-CG.
 """
@@ -624,7 +626,8 @@ def batch_inputs(scans, params: ContractionParams, *, sdf=None, pad: bool = True
         scans[:1] if shared else scans, params, pad)
     per_scan = [_scan_inputs(g, params, n_pad, sdf=None if sdf is None else sdf[b])
                 for b, g in enumerate(scans)]
-    x, c, s = (None if parts[0] is None else jnp.stack(parts) for parts in zip(*per_scan))
+    x, c, s = (None if parts[0] is None else jnp.stack(parts)
+               for parts in zip(*per_scan, strict=True))
     return KernelInputs(x, nb, faces, face_mask, closed, hierarchy, c, s)
 
 
@@ -641,7 +644,8 @@ def _sharded_contract(devices: tuple, scans_own_graph: bool):
     """``_contract`` with its batch axis split over ``devices`` (a 1-D mesh, axis "scans"):
     each device contracts its own scans with its own loops, so a device whose scans have
     stopped does not wait on the others' solves."""
-    from jax.sharding import Mesh, PartitionSpec as P
+    from jax.sharding import Mesh
+    from jax.sharding import PartitionSpec as P
 
     mesh = Mesh(np.asarray(devices, dtype=object), ("scans",))
     scans, shared = P("scans"), P()

@@ -437,7 +437,7 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
     timings["contract"] = time.perf_counter() - t
     say(f"batch contracted in {timings['contract']:.2f} s")
     out = []
-    for b, (g, r) in enumerate(zip(scans, results)):
+    for b, (g, r) in enumerate(zip(scans, results, strict=True)):
         own = dict(timings, contract=timings["contract"] / len(scans))
         # Each scan's total: its share of the batch's loading and contraction, plus its own
         # surgery.

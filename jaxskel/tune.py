@@ -2,8 +2,9 @@
 
 The loss (:func:`contraction_loss`) is computed on the contracted points of a set of training
 figures; its gradient flows through the whole contraction (implicit differentiation of every
-CG solve, see :mod:`jaxskel.solve`). :func:`tune` minimises it with L-BFGS-B (jaxopt's scipy wrapper) over the
-logarithms of the chosen parameters, so they stay positive and are fitted on a relative scale.
+CG solve, see :mod:`jaxskel.solve`). :func:`tune` minimises it with L-BFGS-B (jaxopt's wrapper
+of scipy's) over the logarithms of the chosen parameters, so they stay positive and are fitted
+on a relative scale.
 
 The loss has three terms, each free of units:
 
@@ -77,7 +78,7 @@ def target(graph: MeshGraph, sdf=None, n_pad: int | None = None,
                   jnp.asarray(np.concatenate([radius ** 2, np.ones(n_pad - n)])))
 
 
-def contraction_loss(contracted, t: Target, weights: LossWeights = LossWeights()):
+def contraction_loss(contracted, t: Target, weights: LossWeights | None = None):
     """Differentiable quality of a contraction.
 
     Parameters
@@ -86,7 +87,8 @@ def contraction_loss(contracted, t: Target, weights: LossWeights = LossWeights()
         Contracted positions in the graph's normalised frame (``ContractionResult.normalised``,
         padded like ``t``).
     t : Target
-    weights : LossWeights
+    weights : LossWeights, optional
+        Of the three terms (default: 1 each).
 
     Returns
     -------
@@ -95,6 +97,7 @@ def contraction_loss(contracted, t: Target, weights: LossWeights = LossWeights()
     terms : dict of () arrays
         The three terms, unweighted.
     """
+    weights = LossWeights() if weights is None else weights
     y, nb = contracted, t.nb
     real = nb.vertex_mask.astype(y.dtype)
     count = jnp.maximum(jnp.sum(real), 1.0)
@@ -124,12 +127,12 @@ class TuneResult(NamedTuple):
 
 
 def _with(params: ContractionParams, fields, values):
-    return params.replace(**{f: v for f, v in zip(fields, values)})
+    return params.replace(**{f: v for f, v in zip(fields, values, strict=True)})
 
 
 def tune(sources: Sequence, params: ContractionParams | None = None, *,
          fields: Sequence[str] = DEFAULT_FIELDS, steps: int = 20,
-         weights: LossWeights = LossWeights(), quiet: bool = False) -> TuneResult:
+         weights: LossWeights | None = None, quiet: bool = False) -> TuneResult:
     """Fit float contraction parameters to training figures by gradient descent.
 
     Parameters
@@ -145,7 +148,8 @@ def tune(sources: Sequence, params: ContractionParams | None = None, *,
     steps : int
         L-BFGS iterations (each one gradient and a few line-search evaluations of the loss
         over all figures).
-    weights : LossWeights
+    weights : LossWeights, optional
+        Of the loss terms (default: 1 each).
     quiet : bool
         No progress lines on stderr.
 
@@ -181,7 +185,7 @@ def tune(sources: Sequence, params: ContractionParams | None = None, *,
     # cycle's reverse pass compiles into a program several times larger.
     p0 = p0.replace(preconditioner="jacobi")
     prepared = []
-    for g, sdf in zip(graphs, sdfs):
+    for g, sdf in zip(graphs, sdfs, strict=True):
         inputs = batch_inputs([g], p0, sdf=[sdf] if p0.uses_sdf else None, shared=True)
         nb = inputs.nb
         prepared.append((inputs, target(g, sdf, nb.ring.shape[0], nb.ring.shape[1],
@@ -217,7 +221,7 @@ def tune(sources: Sequence, params: ContractionParams | None = None, *,
 
     def progress(theta):
         history.append(seen.get(np.asarray(theta).tobytes(), fun(theta)[0]))
-        values = ", ".join(f"{f} {v:.4g}" for f, v in zip(fields, np.exp(theta)))
+        values = ", ".join(f"{f} {v:.4g}" for f, v in zip(fields, np.exp(theta), strict=True))
         say(f"step {len(history) - 1}: loss {history[-1]:.4f} ({values})")
 
     # L-BFGS-B on the host (jaxopt's wrapper of scipy's): the optimiser only sees numbers, so

@@ -112,3 +112,21 @@ def test_rig_writes_a_glb_and_a_preview(tmp_path, capsys):
     assert ((w > 0).sum(axis=1) <= 2).all() and np.allclose(w.sum(axis=1), 1, atol=1e-6)
     assert (tmp_path / "y.png").stat().st_size > 0
     assert "wrote" in capsys.readouterr().out
+
+
+def test_batch_writes_one_skeleton_per_pose(tmp_path, capsys):
+    f = figure("cylinder", 30)
+    bent = f.vertices + 0.05 * np.sin(2.0 * f.vertices[:, [1, 2, 0]])
+    paths = []
+    for name, v in (("rest", f.vertices), ("bent", bent)):
+        paths.append(tmp_path / f"{name}.off")
+        trimesh.Trimesh(v, f.faces, process=False).export(paths[-1])
+    out = tmp_path / "out"
+    assert main(["batch", *map(str, paths), "-o", str(out), "--preview", "-q"]) == 0
+    for name in ("rest", "bent"):
+        d = json.loads((out / f"{name}.json").read_text())
+        assert len(d["vertex_node"]) == len(f.vertices)
+        assert d["diagnostics"]["batch"]["kind"] == "poses"
+        assert (out / f"{name}.png").stat().st_size > 0
+    assert main(["batch", str(paths[0]), str(paths[0]), "-o", str(out)]) == 2
+    assert "share a file name" in capsys.readouterr().err
