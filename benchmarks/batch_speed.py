@@ -16,7 +16,8 @@ pipeline: a loop of :func:`jaxskel.skeletonize` over the pose meshes against one
 :func:`jaxskel.skeletonize_batch`. Warm timings: one call of each compiles first. Also checks
 that batch and loop agree.
 
-    python benchmarks/batch_speed.py [--poses 8] [--sets crane quadruped] [--no-skeletons]
+    python benchmarks/batch_speed.py [--poses 8] [--sets crane quadruped] [--chunk 1]
+                                     [--no-skeletons]
 """
 
 from __future__ import annotations
@@ -60,13 +61,19 @@ def timed(fn):
     return out, time.perf_counter() - t
 
 
-def run(name, mesh, poses, p, skeletons: bool):
+def run(name, mesh, poses, p, skeletons: bool, chunk):
     g = jaxskel.load(mesh, max_vertices=None)
     graphs = [g.posed(x) for x in poses]
     ways = {"loop": lambda: [jaxskel.contract(gp, p) for gp in graphs],
-            "batch": lambda: jaxskel.contract_batch(g, poses, p)}
+            "one vmap": lambda: jaxskel.contract_batch(g, poses, p, chunk=None)}
+    if chunk:
+        ways[f"batch, chunk {chunk}"] = lambda: jaxskel.contract_batch(g, poses, p, chunk=chunk)
     if jax.device_count() > 1:
-        ways["sharded"] = lambda: jaxskel.contract_batch(g, poses, p, devices="all")
+        ways["sharded, one vmap per device"] = lambda: jaxskel.contract_batch(
+            g, poses, p, devices="all", chunk=None)
+        if chunk:
+            ways[f"sharded, chunk {chunk}"] = lambda: jaxskel.contract_batch(
+                g, poses, p, devices="all", chunk=chunk)
     for fn in ways.values():
         timed(fn)  # compile
     out, secs = {}, {}
@@ -79,7 +86,7 @@ def run(name, mesh, poses, p, skeletons: bool):
         many = out[way]
         err = max(float(np.abs(np.asarray(many.positions[b]) - np.asarray(r.positions)).max())
                   for b, r in enumerate(one)) / g.diagonal
-        print(f"| {name} | contract_{way} | {len(poses)} × {g.n} | {secs['loop']:.2f} | "
+        print(f"| {name} | contract_batch ({way}) | {len(poses)} × {g.n} | {secs['loop']:.2f} | "
               f"{secs[way]:.2f} | {secs['loop'] / secs[way]:.2f} | "
               f"{[int(r.iterations) for r in one]} | {err:.1e} |", flush=True)
     if not skeletons:
@@ -100,6 +107,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--poses", type=int, default=8)
     ap.add_argument("--sets", nargs="+", default=["crane", "quadruped"])
+    ap.add_argument("--chunk", type=int, default=None,
+                    help="also time contract_batch(chunk=N), vmapping N scans at a time")
     ap.add_argument("--no-skeletons", action="store_true",
                     help="time contract_batch only, not skeletonize_batch")
     args = ap.parse_args(argv)
@@ -117,7 +126,7 @@ def main(argv=None) -> int:
             mesh, poses = crane_poses(args.poses, rng)
         else:
             mesh, poses = quadruped_poses(args.poses, rng)
-        run(name, mesh, poses, p, not args.no_skeletons)
+        run(name, mesh, poses, p, not args.no_skeletons, args.chunk)
         jax.clear_caches()
     return 0
 

@@ -388,7 +388,33 @@ def _advance(s: _State, f: _Frame, x_new, info: SolveInfo, nb: lap.Neighbourhood
 
 
 def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: ContractionParams,
-              hierarchy=None, centres=None, sdf_scale=None, scans_own_graph: bool = False):
+              hierarchy=None, centres=None, sdf_scale=None, scans_own_graph: bool = False,
+              chunk: int | None = None):
+    """The contraction of a batch of scans; with ``chunk``, the batch (a multiple of it) runs
+    as a ``lax.map`` over chunks of ``chunk`` scans, each chunk one vmapped
+    :func:`_contract_vmapped`."""
+    b = x0.shape[0]
+    if chunk is None or chunk >= b:
+        return _contract_vmapped(x0, nb, faces, face_mask, closed, p, hierarchy, centres,
+                                 sdf_scale, scans_own_graph)
+    if b % chunk:
+        raise ValueError(f"contraction: a batch of {b} does not split into chunks of {chunk}.")
+    graph = (nb, faces, face_mask, closed)
+    per_scan = (x0, centres, sdf_scale) + (graph if scans_own_graph else ())
+
+    def one(args):
+        x, c, s, *own = args
+        g = own if scans_own_graph else graph
+        return _contract_vmapped(x, *g, p, hierarchy, c, s, scans_own_graph)
+
+    out = jax.lax.map(one, jax.tree_util.tree_map(
+        lambda a: a.reshape((b // chunk, chunk) + a.shape[1:]), per_scan))
+    return jax.tree_util.tree_map(lambda a: a.reshape((b,) + a.shape[2:]), out)
+
+
+def _contract_vmapped(x0, nb: lap.Neighbourhoods, faces, face_mask, closed,
+                      p: ContractionParams, hierarchy=None, centres=None, sdf_scale=None,
+                      scans_own_graph: bool = False):
     """The contraction of a batch of scans, compiled as one computation.
 
     ``x0`` (B, n, 3), ``centres`` (B, n, 3) and ``sdf_scale`` (B, n) carry one row per scan;
@@ -426,7 +452,7 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
     return s.x, s.it, reason, jax.tree_util.tree_map(lambda a: jnp.swapaxes(a, 0, 1), hist)
 
 
-_contract_jit = jax.jit(_contract, static_argnames="scans_own_graph")
+_contract_jit = jax.jit(_contract, static_argnames=("scans_own_graph", "chunk"))
 
 
 def sdf_norm(sdf: np.ndarray) -> np.ndarray:
@@ -640,7 +666,7 @@ def contract_inputs(k: KernelInputs, params: ContractionParams, *, shared: bool 
 
 
 @functools.lru_cache(maxsize=16)
-def _sharded_contract(devices: tuple, scans_own_graph: bool):
+def _sharded_contract(devices: tuple, scans_own_graph: bool, chunk: int | None):
     """``_contract`` with its batch axis split over ``devices`` (a 1-D mesh, axis "scans"):
     each device contracts its own scans with its own loops, so a device whose scans have
     stopped does not wait on the others' solves."""
@@ -650,14 +676,14 @@ def _sharded_contract(devices: tuple, scans_own_graph: bool):
     mesh = Mesh(np.asarray(devices, dtype=object), ("scans",))
     scans, shared = P("scans"), P()
     graph = scans if scans_own_graph else shared
-    fn = functools.partial(_contract, scans_own_graph=scans_own_graph)
+    fn = functools.partial(_contract, scans_own_graph=scans_own_graph, chunk=chunk)
     return jax.jit(jax.shard_map(
         fn, mesh=mesh, in_specs=(scans, graph, graph, graph, graph, shared, shared, scans, scans),
         out_specs=scans, check_vma=False))
 
 
 def contract_batch(graph, positions=None, params: ContractionParams | None = None, *,
-                   sdf=None, pad: bool = True, devices=None):
+                   sdf=None, pad: bool = True, devices=None, chunk="auto"):
     """Contract several scans in one vmapped, compiled computation.
 
     Two kinds of batch:
@@ -684,6 +710,14 @@ def contract_batch(graph, positions=None, params: ContractionParams | None = Non
         arrays replicated); each device contracts its share independently. The batch is padded
         to a multiple of the device count by repeating its last scan, and the padding dropped.
         Same result as without (to floating-point rounding).
+    chunk : int, None or "auto"
+        Vmap over chunks of this many scans (on each device), and run the chunks one after
+        another in the same compiled computation (``lax.map``); None vmaps the whole batch at
+        once. A vmapped chunk runs until its slowest scan has stopped (each solve until its
+        slowest scan has converged), which a GPU absorbs but a CPU, whose kernels are not
+        faster per scan when batched, pays for. "auto" (default): 1 on CPU devices, None on
+        others. The batch is padded to a multiple of the chunk (times the device count) by
+        repeating its last scan.
 
     Returns
     -------
@@ -722,22 +756,33 @@ def contract_batch(graph, positions=None, params: ContractionParams | None = Non
         raise InputError(f"contract_batch: sdf has {len(sdf)} entries for {len(scans)} scans.")
     k = batch_inputs(scans, p, sdf=sdf, pad=pad, shared=shared)
     args = [k.x, k.nb, k.faces, k.face_mask, k.closed, p, k.hierarchy, k.centres, k.sdf_scale]
-    if devices is None:
-        xs, it, reason, hist = _contract_jit(*args, scans_own_graph=not shared)
-    else:
+    devs = None
+    if devices is not None:
         devs = tuple(jax.devices() if devices == "all" else devices)
         if not devs:
             raise InputError("contract_batch: devices is empty; give jax.devices() or 'all'.")
-        extra = -len(scans) % len(devs)
-        batched = (0, 7, 8) if shared else (0, 1, 2, 3, 4, 7, 8)
+    if isinstance(chunk, str) and chunk == "auto":
+        # Measured on a 2-core CPU, 8 crane poses of 10k vertices: one vmap 0.71x the
+        # throughput of a loop of contract, chunks of 1 0.98x (benchmarks/batch_speed.py).
+        platform = (devs or jax.devices())[0].platform
+        chunk = 1 if platform == "cpu" else None
+    if chunk is not None and not (isinstance(chunk, int) and chunk >= 1):
+        raise InputError(f"contract_batch: chunk must be an int >= 1, None or 'auto'; got "
+                         f"{chunk!r}.")
+    # Pad the batch to a whole number of chunks on every device.
+    extra = -len(scans) % ((1 if devs is None else len(devs)) * (chunk or 1))
+    batched = (0, 7, 8) if shared else (0, 1, 2, 3, 4, 7, 8)
 
-        def grow(a):
-            return jnp.concatenate([a, jnp.repeat(a[-1:], extra, axis=0)])
+    def grow(a):
+        return jnp.concatenate([a, jnp.repeat(a[-1:], extra, axis=0)])
 
-        for i in batched:
-            args[i] = jax.tree_util.tree_map(grow, args[i])
-        out = _sharded_contract(devs, not shared)(*args)
-        xs, it, reason, hist = jax.tree_util.tree_map(lambda a: a[: len(scans)], out)
+    for i in batched:
+        args[i] = jax.tree_util.tree_map(grow, args[i])
+    if devs is None:
+        out = _contract_jit(*args, scans_own_graph=not shared, chunk=chunk)
+    else:
+        out = _sharded_contract(devs, not shared, chunk)(*args)
+    xs, it, reason, hist = jax.tree_util.tree_map(lambda a: a[: len(scans)], out)
     if shared:
         xs = xs[:, : graph.n]
         scale = jnp.asarray(graph.scale)

@@ -47,6 +47,20 @@ def test_poses_equal_a_loop_over_poses(y_poses):
                                np.asarray(jaxskel.contract(g, p).positions), atol=1e-9 * g.scale)
 
 
+def test_chunks_of_the_batch_give_the_same_result(y_poses):
+    f, g, poses = y_poses
+    p = jaxskel.ContractionParams(max_iterations=3)
+    whole = jaxskel.contract_batch(g, poses, p, chunk=None)  # one vmap over the batch
+    for chunk in (1, 2, "auto"):  # 2 pads the batch of 3 with a repeated scan
+        part = jaxskel.contract_batch(g, poses, p, chunk=chunk)
+        assert part.positions.shape == whole.positions.shape
+        np.testing.assert_allclose(np.asarray(part.positions), np.asarray(whole.positions),
+                                   atol=1e-9 * g.scale)
+        np.testing.assert_array_equal(np.asarray(part.iterations), np.asarray(whole.iterations))
+    with pytest.raises(InputError, match="chunk"):
+        jaxskel.contract_batch(g, poses, p, chunk=0)
+
+
 def test_poses_with_the_sdf_terms_use_each_poses_own_shape_diameter(y_poses):
     f, g, poses = y_poses
     p = jaxskel.ContractionParams.with_sdf().replace(max_iterations=2)
@@ -122,6 +136,9 @@ def test_sharded_batch_equals_the_unsharded_one():
         np.testing.assert_allclose(np.asarray(b.positions), np.asarray(a.positions),
                                    atol=1e-9 * g.scale)
         np.testing.assert_array_equal(np.asarray(b.iterations), np.asarray(a.iterations))
+        c = jaxskel.contract_batch(g, poses, p, devices=jax.devices(), chunk=1)
+        np.testing.assert_allclose(np.asarray(c.positions), np.asarray(a.positions),
+                                   atol=1e-9 * g.scale)
         print("sharded ok")
     """)
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
