@@ -177,12 +177,11 @@ def tune(sources: Sequence, params: ContractionParams | None = None, *,
     fields = tuple(fields)
     sdfs = [graph_sdf(g) for g in graphs]
     # Each figure has its own compiled loss and gradient, with its arrays as arguments rather
-    # than constants folded into the program (constant folding over them makes compilation
-    # slow and memory-hungry); figures of one size bucket share a compilation. (One padded
-    # batch of all figures compiles once, but its reverse pass kept every figure at the
-    # largest one's size and ran several times slower.)
-    # Jacobi-CG throughout (the solution does not depend on the preconditioner): the multigrid
-    # cycle's reverse pass compiles into a program several times larger.
+    # than constants of the program (a jit over all figures with their arrays as constants
+    # ran out of memory while compiling); figures of one size bucket share a compilation.
+    # Jacobi-CG throughout (the solution does not depend on the preconditioner): with the
+    # multigrid cycle the loss and gradient of a 1.7k-vertex figure took 14.1 s to compile
+    # against 6.7 s, for the same 0.9 s per evaluation.
     p0 = p0.replace(preconditioner="jacobi")
     prepared = []
     for g, sdf in zip(graphs, sdfs, strict=True):
