@@ -416,9 +416,8 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         scans = [graph.posed(m[1]) for m in meshes]
         kind = "poses"
     else:
-        scans = [it if isinstance(it, MeshGraph) else
-                 load((it[1], it[2]) if it[0] == "mesh" else it[1], **load_kw)
-                 for it in items]
+        # From the sources themselves: a cloud file's own normals come with it.
+        scans = [s if isinstance(s, MeshGraph) else load(s, **load_kw) for s in sources]
         kind = "scans"
     timings["load"] = time.perf_counter() - t0
     say(f"batch of {len(scans)} {kind}" + (" sharing one graph" if kind == "poses" else ""))
