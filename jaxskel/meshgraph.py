@@ -145,7 +145,6 @@ class MeshGraph:
         keep = i < j
         return np.stack([i[keep], j[keep]], axis=1)
 
-
     def posed(self, input_vertices) -> MeshGraph:
         """The same graph in another pose of the input (same connectivity, same vertex order).
 

@@ -62,18 +62,17 @@ class Target(NamedTuple):
     r2: jax.Array
 
 
-def target(graph: MeshGraph, sdf=None, n_pad: int | None = None,
-           r_pad: int | None = None, p_pad: int | None = None) -> Target:
-    """Host: the :class:`Target` of a graph (its SDF computed unless given), padded."""
+def target(graph: MeshGraph, sdf=None, nb: lap.Neighbourhoods | None = None) -> Target:
+    """Host: the :class:`Target` of a graph (its SDF computed unless given), over the padded
+    neighbourhoods ``nb`` the contraction uses (by default the graph's own, unpadded)."""
     sdf = graph_sdf(graph) if sdf is None else np.asarray(sdf)
-    n = graph.n
-    n_pad = n if n_pad is None else n_pad
+    nb = lap.from_graph(graph) if nb is None else nb
+    n, n_pad = graph.n, nb.ring.shape[0]
     radius = 0.5 * sdf / graph.scale
     radius = np.maximum(radius, 1e-6 * np.median(radius))
     centres = graph.positions + radius[:, None] * graph.inward_normals()
     pad = np.zeros((n_pad - n, 3))
-    return Target(jnp.asarray(np.concatenate([graph.positions, pad])),
-                  lap.from_graph(graph, n_pad, r_pad, p_pad),
+    return Target(jnp.asarray(np.concatenate([graph.positions, pad])), nb,
                   jnp.asarray(np.concatenate([centres, pad])),
                   jnp.asarray(np.concatenate([radius ** 2, np.ones(n_pad - n)])))
 
@@ -186,9 +185,7 @@ def tune(sources: Sequence, params: ContractionParams | None = None, *,
     prepared = []
     for g, sdf in zip(graphs, sdfs, strict=True):
         inputs = batch_inputs([g], p0, sdf=[sdf] if p0.uses_sdf else None, shared=True)
-        nb = inputs.nb
-        prepared.append((inputs, target(g, sdf, nb.ring.shape[0], nb.ring.shape[1],
-                                        nb.opposite.shape[2])))
+        prepared.append((inputs, target(g, sdf, inputs.nb)))
 
     def objective(log_values, inputs, t):
         p = _with(p0, fields, jnp.exp(log_values))
