@@ -13,7 +13,7 @@ connectivity) with :func:`jaxskel.contract`; the batch contracts all of them in 
 :func:`jaxskel.contract_batch` call, and, when JAX sees several devices (for instance
 ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` on a CPU), also sharded over them. Whole
 pipeline: a loop of :func:`jaxskel.skeletonize` over the pose meshes against one
-:func:`jaxskel.skeletonize_batch`. Warm timings: one call of each compiles first. Also checks
+:func:`jaxskel.skeletonize_batch` (split over every device JAX shows, its default). Warm timings: one call of each compiles first. Also checks
 that batch and loop agree.
 
     python benchmarks/batch_speed.py [--poses 8] [--sets crane quadruped] [--chunk 1]
@@ -65,9 +65,11 @@ def run(name, mesh, poses, p, skeletons: bool, chunk):
     g = jaxskel.load(mesh, max_vertices=None)
     graphs = [g.posed(x) for x in poses]
     ways = {"loop": lambda: [jaxskel.contract(gp, p) for gp in graphs],
-            "one vmap": lambda: jaxskel.contract_batch(g, poses, p, chunk=None)}
+            "one device, one vmap": lambda: jaxskel.contract_batch(g, poses, p, devices=None,
+                                                                   chunk=None)}
     if chunk:
-        ways[f"batch, chunk {chunk}"] = lambda: jaxskel.contract_batch(g, poses, p, chunk=chunk)
+        ways[f"one device, chunk {chunk}"] = lambda: jaxskel.contract_batch(
+            g, poses, p, devices=None, chunk=chunk)
     if jax.device_count() > 1:
         ways["sharded, one vmap per device"] = lambda: jaxskel.contract_batch(
             g, poses, p, devices="all", chunk=None)

@@ -113,7 +113,24 @@ def _rig(args) -> int:
     return 0
 
 
+def _use_cores(count: int) -> None:
+    """Show JAX one CPU device per core (at most ``count``), so that a batch is split over the
+    cores: one contraction keeps about 1.4 of 2 cores busy, and XLA does not spread a
+    vmapped batch over more (benchmarks/batch_speed.py). Only before JAX's first
+    computation; afterwards the devices stay as they are."""
+    import os
+
+    import jax
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    try:
+        jax.config.update("jax_num_cpu_devices", max(1, min(count, cores or 1)))
+    except RuntimeError:  # the backend is already up (jaxskel.cli.main called in a session)
+        pass
+
+
 def _batch(args) -> int:
+    _use_cores(len(args.inputs))
     import jaxskel
     from jaxskel.io import read
 

@@ -665,6 +665,28 @@ def contract_inputs(k: KernelInputs, params: ContractionParams, *, shared: bool 
                      k.sdf_scale, scans_own_graph=not shared)
 
 
+def _batch_devices(devices, size: int) -> tuple | None:
+    """The devices a batch of ``size`` scans is split over (None: the default device)."""
+    from .errors import InputError
+
+    if devices is None:
+        return None
+    if isinstance(devices, str):
+        if devices not in ("all", "auto"):
+            raise InputError(f"contract_batch: devices must be a sequence of jax.Device, 'all', "
+                             f"'auto' or None; got {devices!r}.")
+        devs = tuple(jax.devices())
+        if devices == "auto":
+            # A device with no scan of its own would only contract padding.
+            devs = devs[: max(size, 1)]
+            return devs if len(devs) > 1 else None
+        return devs
+    devs = tuple(devices)
+    if not devs:
+        raise InputError("contract_batch: devices is empty; give jax.devices(), 'all' or None.")
+    return devs
+
+
 @functools.lru_cache(maxsize=16)
 def _sharded_contract(devices: tuple, scans_own_graph: bool, chunk: int | None):
     """``_contract`` with its batch axis split over ``devices`` (a 1-D mesh, axis "scans"):
@@ -683,7 +705,7 @@ def _sharded_contract(devices: tuple, scans_own_graph: bool, chunk: int | None):
 
 
 def contract_batch(graph, positions=None, params: ContractionParams | None = None, *,
-                   sdf=None, pad: bool = True, devices=None, chunk="auto"):
+                   sdf=None, pad: bool = True, devices="auto", chunk="auto"):
     """Contract several scans in one vmapped, compiled computation.
 
     Two kinds of batch:
@@ -705,11 +727,15 @@ def contract_batch(graph, positions=None, params: ContractionParams | None = Non
         The SDF terms use each scan's own shape diameter.
     sdf : sequence of (n,) arrays, optional
         Shape diameter per graph vertex of each scan (computed when needed and not given).
-    devices : sequence of jax.Device or "all", optional
+    devices : sequence of jax.Device, "all", "auto" or None
         Split the batch over these devices (``jax.sharding``: a 1-D mesh over the scans, shared
         arrays replicated); each device contracts its share independently. The batch is padded
         to a multiple of the device count by repeating its last scan, and the padding dropped.
-        Same result as without (to floating-point rounding).
+        Same result as without (to floating-point rounding). "auto" (default): every device of
+        the default backend, at most one per scan; None: the default device only. On a CPU,
+        JAX shows one device unless asked for more before its first computation, with
+        ``jax.config.update("jax_num_cpu_devices", os.cpu_count())``; the ``jaxskel batch``
+        command does so.
     chunk : int, None or "auto"
         Vmap over chunks of this many scans (on each device), and run the chunks one after
         another in the same compiled computation (``lax.map``); None vmaps the whole batch at
@@ -756,11 +782,7 @@ def contract_batch(graph, positions=None, params: ContractionParams | None = Non
         raise InputError(f"contract_batch: sdf has {len(sdf)} entries for {len(scans)} scans.")
     k = batch_inputs(scans, p, sdf=sdf, pad=pad, shared=shared)
     args = [k.x, k.nb, k.faces, k.face_mask, k.closed, p, k.hierarchy, k.centres, k.sdf_scale]
-    devs = None
-    if devices is not None:
-        devs = tuple(jax.devices() if devices == "all" else devices)
-        if not devs:
-            raise InputError("contract_batch: devices is empty; give jax.devices() or 'all'.")
+    devs = _batch_devices(devices, len(scans))
     if isinstance(chunk, str) and chunk == "auto":
         # Measured on a 2-core CPU, 8 crane poses of 10k vertices: one vmap 0.71x the
         # throughput of a loop of contract, chunks of 1 0.98x (benchmarks/batch_speed.py).

@@ -366,7 +366,7 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
                       segments: bool = False, quiet: bool = True, bridge: bool = True,
                       max_vertices: int | None = C.SKELETON_MAX_VERTICES, points="auto",
                       k: int | None = None, reliable: bool | None = None,
-                      devices=None) -> list[Skeleton]:
+                      devices="auto") -> list[Skeleton]:
     """Skeletons of several scans, contracted together by :func:`jaxskel.contract_batch`.
 
     Scans that are one mesh in several poses (the same faces and vertex count, each a closed
@@ -381,8 +381,9 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         Anything :func:`jaxskel.load` reads, one per scan.
     params, segments, quiet, bridge, max_vertices, points, k, reliable
         As for :func:`jaxskel.skeletonize`.
-    devices : sequence of jax.Device or "all", optional
-        Split the batch over devices (see :func:`jaxskel.contract_batch`).
+    devices : sequence of jax.Device, "all", "auto" or None
+        Split the batch over devices (see :func:`jaxskel.contract_batch`; by default over
+        every device JAX shows).
 
     Returns
     -------
@@ -390,7 +391,7 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         One per scan, in order; ``vertex_node`` covers each scan's input vertices, and
         ``diagnostics["batch"]`` says how the batch was formed.
     """
-    from .contraction import contract_batch
+    from .contraction import _batch_devices, contract_batch
     from .errors import InputError
     from .io import read
 
@@ -425,16 +426,17 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         _describe(g, say)
     sdfs = [_shape_diameter(g, p, say, timings) for g in scans] if p.uses_sdf else None
 
+    devs = _batch_devices(devices, len(scans))
     t = time.perf_counter()
     if kind == "poses":
         batch = contract_batch(graph, np.stack([m[1] for m in meshes]), p, sdf=sdfs,
-                               devices=devices)
+                               devices=devs)
         results = [jax.tree_util.tree_map(lambda a, b=b: a[b], batch) for b in range(len(scans))]
     else:
-        results = contract_batch(scans, params=p, sdf=sdfs, devices=devices)
+        results = contract_batch(scans, params=p, sdf=sdfs, devices=devs)
     jax.block_until_ready([r.normalised for r in results])
     timings["contract"] = time.perf_counter() - t
-    say(f"batch contracted in {timings['contract']:.2f} s")
+    say(f"batch contracted in {timings['contract']:.2f} s on {len(devs or (1,))} device(s)")
     out = []
     for b, (g, r) in enumerate(zip(scans, results, strict=True)):
         own = dict(timings, contract=timings["contract"] / len(scans))
@@ -444,6 +446,6 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         skel = _finish(g, r, None if sdfs is None else sdfs[b], p, segments, reliable, say,
                        own, time.perf_counter() - share)
         out.append(skel.with_(diagnostics={**skel.diagnostics, "batch": {
-            "kind": kind, "size": len(scans), "index": b,
+            "kind": kind, "size": len(scans), "index": b, "devices": len(devs or (1,)),
             "contract_seconds": timings["contract"]}}))
     return out

@@ -8,9 +8,10 @@ on a relative scale.
 
 The loss has three terms, each free of units:
 
-- **centring**: ``mean_i ‖y_i − c_i‖² / r_i²``, the distance of each contracted point ``y_i``
-  to its medial target ``c_i = v_i − r_i n_i`` (``r_i`` half the shape diameter, seed eq. 7),
-  relative to ``r_i``: 1 for a point that did not move, 0 on the target;
+- **centring**: ``mean_i log(1 + ‖y_i − c_i‖² / r_i²) / log 2``, the distance of each
+  contracted point ``y_i`` to its medial target ``c_i = v_i − r_i n_i`` (``r_i`` half the shape
+  diameter, seed eq. 7), relative to ``r_i`` and robust to the far points of thin creases: 1 for
+  a point that did not move, 0 on the target;
 - **completeness**: the area still left, ``Σ A_i(y) / Σ A_i(v)`` (Au et al.'s stopping
   measure): a contraction that stops early leaves surface behind;
 - **smoothness**: ``mean_i ‖y_i − ȳ_i‖² / r_i²`` with ``ȳ_i`` the mean of the one-ring: a
@@ -100,7 +101,12 @@ def contraction_loss(contracted, t: Target, weights: LossWeights | None = None):
     y, nb = contracted, t.nb
     real = nb.vertex_mask.astype(y.dtype)
     count = jnp.maximum(jnp.sum(real), 1.0)
-    centring = jnp.sum(real * jnp.sum((y - t.centres) ** 2, axis=1) / t.r2) / count
+    # Robust: log(1 + d²/r²) / log 2, not d²/r². Where the SDF is far smaller than the part
+    # (creases, small bumps) a good curve skeleton is many r away from v − r·n: on four real
+    # meshes the 90th percentile of d²/r² after the default contraction was 5-54, and the plain
+    # mean (1.1-18) rewarded contracting less (L-BFGS ran to the bounds in its first step).
+    rel = jnp.sum((y - t.centres) ** 2, axis=1) / t.r2
+    centring = jnp.sum(real * jnp.log1p(rel)) / (count * jnp.log(2.0))
     area = jnp.sum(lap.one_ring_areas(y, nb)) / jnp.sum(lap.one_ring_areas(t.x0, nb))
     mask = nb.ring_mask.astype(y.dtype)
     mean = jnp.sum(y[nb.ring] * mask[..., None], axis=1) / \

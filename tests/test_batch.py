@@ -115,6 +115,8 @@ def test_bad_batches_are_refused(y_poses):
         jaxskel.contract_batch(g, poses, p, sdf=[np.ones(g.n)])
     with pytest.raises(InputError, match="devices"):
         jaxskel.contract_batch(g, poses, p, devices=[])
+    with pytest.raises(InputError, match="devices"):
+        jaxskel.contract_batch(g, poses, p, devices="gpu")
     cloud = jaxskel.load(shapes.cylinder().vertices[::3])
     with pytest.raises(InputError, match="correspondence"):
         cloud.posed(cloud.input_vertices)
@@ -130,8 +132,8 @@ def test_sharded_batch_equals_the_unsharded_one():
         poses = np.stack([f.vertices + 0.05 * np.sin(2 * f.vertices[:, [1, 2, 0]] + b)
                           for b in range(3)])  # 3 scans on 2 devices: one padding scan
         p = jaxskel.ContractionParams(max_iterations=4)
-        a = jaxskel.contract_batch(g, poses, p)
-        b = jaxskel.contract_batch(g, poses, p, devices=jax.devices())
+        a = jaxskel.contract_batch(g, poses, p, devices=None)
+        b = jaxskel.contract_batch(g, poses, p)  # "auto": both devices
         assert b.positions.shape == a.positions.shape
         np.testing.assert_allclose(np.asarray(b.positions), np.asarray(a.positions),
                                    atol=1e-9 * g.scale)
@@ -139,6 +141,10 @@ def test_sharded_batch_equals_the_unsharded_one():
         c = jaxskel.contract_batch(g, poses, p, devices=jax.devices(), chunk=1)
         np.testing.assert_allclose(np.asarray(c.positions), np.asarray(a.positions),
                                    atol=1e-9 * g.scale)
+        s = jaxskel.skeletonize_batch([(x, f.faces) for x in poses[:2]])
+        assert [k.diagnostics["batch"]["devices"] for k in s] == [2, 2]
+        one = jaxskel.skeletonize_batch([(poses[0], f.faces)])
+        assert one[0].diagnostics["batch"]["devices"] == 1  # one scan: no device to share
         print("sharded ok")
     """)
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",

@@ -1,4 +1,7 @@
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import trimesh
@@ -130,3 +133,16 @@ def test_batch_writes_one_skeleton_per_pose(tmp_path, capsys):
         assert (out / f"{name}.png").stat().st_size > 0
     assert main(["batch", str(paths[0]), str(paths[0]), "-o", str(out)]) == 2
     assert "share a file name" in capsys.readouterr().err
+
+
+def test_batch_command_shows_jax_one_cpu_device_per_core():
+    """Before JAX's first computation (a fresh process), at most one device per scan."""
+    script = ("import jax; from jaxskel.cli import _use_cores; _use_cores({}); "
+              "print(jax.device_count())")
+    cores = len(os.sched_getaffinity(0))
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    for scans in (1, 8):
+        out = subprocess.run([sys.executable, "-c", script.format(scans)], env=env,
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr[-2000:]
+        assert int(out.stdout.split()[-1]) == min(scans, cores)
