@@ -13,8 +13,8 @@ connectivity) with :func:`jaxskel.contract`; the batch contracts all of them in 
 :func:`jaxskel.contract_batch` call, and, when JAX sees several devices (for instance
 ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` on a CPU), also sharded over them. Whole
 pipeline: a loop of :func:`jaxskel.skeletonize` over the pose meshes against one
-:func:`jaxskel.skeletonize_batch` (split over every device JAX shows, its default). Warm timings: one call of each compiles first. Also checks
-that batch and loop agree.
+:func:`jaxskel.skeletonize_batch` (split over every device JAX shows, its default). Warm
+timings: one call of each compiles first. Also checks that batch and loop agree.
 
     python benchmarks/batch_speed.py [--poses 8] [--sets crane quadruped] [--chunk 1]
                                      [--no-skeletons]

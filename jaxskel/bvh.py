@@ -63,9 +63,17 @@ _RAYS_PER_WORKER = 4096
 _TINY = 1e-300
 
 
-def perpendicular_basis(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def perpendicular_basis(t: np.ndarray, axes: np.ndarray | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors ``u, w`` (rows) spanning the plane perpendicular to each unit vector of
-    ``t`` (m, 3), with ``(u, w, t)`` right-handed: the frame for rays cast around a direction."""
+    ``t`` (m, 3), with ``(u, w, t)`` right-handed: the frame for rays cast around a direction.
+
+    ``u`` is chosen from the coordinate axis least aligned with ``t``; with ``axes`` (3, 3), a
+    rotation whose columns are a model's principal axes (:attr:`MeshGraph.axes`), from those
+    axes instead, so that the rays turn with the model under a rigid motion."""
+    if axes is not None:
+        u, w = perpendicular_basis(np.asarray(t) @ axes)
+        return u @ axes.T, w @ axes.T
     helper = np.zeros_like(t)
     helper[np.arange(len(t)), np.argmin(np.abs(t), axis=1)] = 1.0
     u = np.cross(t, helper)

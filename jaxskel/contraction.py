@@ -530,10 +530,18 @@ def _kernel_arrays(graphs, p: ContractionParams, pad: bool):
 def _scan_inputs(graph, p: ContractionParams, n_pad: int, positions=None, centres=None,
                  sdf=None):
     """Host: one scan's padded start positions (n_pad, 3), centring targets (n_pad, 3) or None
-    and SDF scale (n_pad,) or None, in the graph's normalised frame."""
+    and SDF scale (n_pad,) or None, in the kernel's frame: the graph's normalised frame turned
+    onto its principal axes (``@ graph.axes``; results turn back with ``@ axes.T``).
+
+    Departure from the paper, which works in the input's axes: CG stopped at a tolerance on
+    each coordinate column, and the voxel volume estimate, are not rotation-equivariant, and
+    the surgery magnifies their differences: a rigid motion of the quadruped changed its
+    skeleton's node count (99 against 101) and moved a node by 5% of the diagonal. In the
+    principal frame the kernel sees the same numbers for every placement."""
     n = graph.n
+    axes = jnp.asarray(graph.axes)
     x = graph.positions if positions is None else positions
-    x = jnp.zeros((n_pad, 3), dtype=jnp.asarray(x).dtype).at[:n].set(x)
+    x = jnp.zeros((n_pad, 3), dtype=jnp.asarray(x).dtype).at[:n].set(jnp.asarray(x) @ axes)
     c_pad = s_pad = None
     if sdf is None and (p.sdf_weights or (p.centring and centres is None)):
         from .sdf import graph_sdf
@@ -543,10 +551,10 @@ def _scan_inputs(graph, p: ContractionParams, n_pad: int, positions=None, centre
         if centres is None:
             centres = graph.positions + (0.5 * np.asarray(sdf) / graph.scale)[:, None] * \
                 graph.inward_normals()
-        c_pad = jnp.zeros((n_pad, 3), dtype=x.dtype).at[:n].set(centres)
+        c_pad = jnp.zeros((n_pad, 3), dtype=x.dtype).at[:n].set(jnp.asarray(centres) @ axes)
     if p.sdf_weights:
         s_pad = jnp.ones(n_pad, dtype=x.dtype).at[:n].set(sdf_norm(np.asarray(sdf)))
-    return x, c_pad, s_pad
+    return x, c_pad, s_pad, axes
 
 
 def contract(graph, params: ContractionParams | None = None, *, positions=None, centres=None,
@@ -593,7 +601,7 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     p = ContractionParams() if params is None else params
     n = graph.n
     nb, hierarchy, faces, face_mask, closed, n_pad = _kernel_inputs([graph], p, pad)
-    x, c_pad, s_pad = _scan_inputs(graph, p, n_pad, positions, centres, sdf)
+    x, c_pad, s_pad, axes = _scan_inputs(graph, p, n_pad, positions, centres, sdf)
     fn = _contract_jit if jit else _contract
     args = (x[None], nb, faces, face_mask, closed, p, hierarchy,
             None if c_pad is None else c_pad[None], None if s_pad is None else s_pad[None])
@@ -603,7 +611,7 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     else:
         out = fn(*args)
     xs, it, reason, hist = jax.tree_util.tree_map(lambda a: a[0], out)
-    xs = xs[:n]
+    xs = xs[:n] @ axes.T
     result = ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
     sv = np.linalg.svd(graph.positions - graph.positions.mean(axis=0), compute_uv=False)
     if sv[-1] <= 1e-6 * sv[0]:
@@ -631,7 +639,9 @@ class KernelInputs(NamedTuple):
     """The arrays the compiled contraction of a batch takes (a pytree; see
     :func:`batch_inputs`): start positions ``x`` (B, n_pad, 3), neighbourhoods, faces, face
     mask and closedness (shared, or stacked with a leading B axis), multigrid hierarchy or
-    None, centring targets (B, n_pad, 3) or None, SDF scale (B, n_pad) or None."""
+    None, centring targets (B, n_pad, 3) or None, SDF scale (B, n_pad) or None, and each
+    scan's principal axes (B, 3, 3). Positions and targets are in the kernel's frame (see
+    :func:`_scan_inputs`)."""
 
     x: jax.Array
     nb: lap.Neighbourhoods
@@ -641,6 +651,7 @@ class KernelInputs(NamedTuple):
     hierarchy: object
     centres: jax.Array | None
     sdf_scale: jax.Array | None
+    axes: jax.Array
 
 
 def batch_inputs(scans, params: ContractionParams, *, sdf=None, pad: bool = True,
@@ -652,17 +663,25 @@ def batch_inputs(scans, params: ContractionParams, *, sdf=None, pad: bool = True
         scans[:1] if shared else scans, params, pad)
     per_scan = [_scan_inputs(g, params, n_pad, sdf=None if sdf is None else sdf[b])
                 for b, g in enumerate(scans)]
-    x, c, s = (None if parts[0] is None else jnp.stack(parts)
-               for parts in zip(*per_scan, strict=True))
-    return KernelInputs(x, nb, faces, face_mask, closed, hierarchy, c, s)
+    x, c, s, axes = (None if parts[0] is None else jnp.stack(parts)
+                     for parts in zip(*per_scan, strict=True))
+    return KernelInputs(x, nb, faces, face_mask, closed, hierarchy, c, s, axes)
 
 
 def contract_inputs(k: KernelInputs, params: ContractionParams, *, shared: bool = False):
     """The contraction of prepared inputs, traceable (for ``jax.jit`` of a loss over it, with
-    the inputs as arguments rather than constants). Returns the normalised positions
-    (B, n_pad, 3), iterations (B,), reasons (B,) and History rows (B, max_iterations)."""
-    return _contract(k.x, k.nb, k.faces, k.face_mask, k.closed, params, k.hierarchy, k.centres,
-                     k.sdf_scale, scans_own_graph=not shared)
+    the inputs as arguments rather than constants). Returns the positions in each graph's
+    normalised frame (B, n_pad, 3), iterations (B,), reasons (B,) and History rows
+    (B, max_iterations)."""
+    xs, it, reason, hist = _contract(k.x, k.nb, k.faces, k.face_mask, k.closed, params,
+                                     k.hierarchy, k.centres, k.sdf_scale,
+                                     scans_own_graph=not shared)
+    return _unturn(xs, k.axes), it, reason, hist
+
+
+def _unturn(xs, axes):
+    """Positions (B, n, 3) in the kernel's frame back to the graphs' normalised frames."""
+    return jnp.einsum("bnk,bdk->bnd", xs, axes)
 
 
 def _batch_devices(devices, size: int) -> tuple | None:
@@ -805,6 +824,7 @@ def contract_batch(graph, positions=None, params: ContractionParams | None = Non
     else:
         out = _sharded_contract(devs, not shared, chunk)(*args)
     xs, it, reason, hist = jax.tree_util.tree_map(lambda a: a[: len(scans)], out)
+    xs = _unturn(xs, k.axes)
     if shared:
         xs = xs[:, : graph.n]
         scale = jnp.asarray(graph.scale)

@@ -260,8 +260,9 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
 
     For an interior node ``j`` of a segment, the tangent is the chord between its neighbours and
     the cross-section is the slab of input vertices, mapped to the nodes ``j − window … j +
-    window``, that lie within half a node spacing of the plane through the node perpendicular to
-    the tangent. The node moves, within that plane, to the slab's centroid. A leaf moves sideways
+    window``, around the plane through the node perpendicular to the tangent: full weight within
+    a quarter of a node spacing, falling to 0 at three quarters. The node moves, within that
+    plane, to the slab's weighted centroid. A leaf moves sideways
     to the centroid of its own vertices; junctions stay.
 
     Notes
@@ -298,10 +299,15 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
                 half = 0.25 * (np.linalg.norm(c - a) + np.linalg.norm(b - c))
                 off = points[pool] - c
                 along = off @ t
-                sel = np.abs(along) <= half
+                # A soft slab: full weight within half/2 of the plane, falling linearly to 0 at
+                # 3·half/2. With a hard edge at half, a vertex crossing it moved the centroid by
+                # a jump, and rounding-level differences (another vertex order) grew to 1% of
+                # the diagonal over the iterations.
+                soft = np.clip(1.5 - np.abs(along) / half, 0.0, 1.0)
+                sel = soft > 0
                 if sel.sum() < 6:
                     continue
-                ws = w_all[pool][sel]
+                ws = w_all[pool][sel] * soft[sel]
                 if not ws.sum() > 0:
                     continue
                 shift = (ws[:, None] * off[sel]).sum(axis=0) / ws.sum()
@@ -380,7 +386,11 @@ def _regrid(skel: Skeleton, all_nodes: np.ndarray, edges: np.ndarray, points: np
         pts = all_nodes[seg]
         arc = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
         pos = tmp.vertex_t[vs] * arc[-1]
-        vertex_node[vs] = seg[np.abs(pos[:, None] - arc[None, :]).argmin(axis=1)]
+        # vertex_t lies on the polyline's sample grid, which puts samples exactly half-way
+        # between nodes: such ties go to the earlier node whatever the rounding (without this,
+        # a rigid motion of the input reassigned 2% of the vertices).
+        gap = np.abs(pos[:, None] - arc[None, :]) + 1e-7 * arc[-1] * np.arange(len(seg))
+        vertex_node[vs] = seg[gap.argmin(axis=1)]
     return Skeleton.from_graph(all_nodes, edges, vertex_node, points, root=root)
 
 
@@ -523,7 +533,8 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
 
 
 def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 4,
-                       iterations: int = C.SECTION_ITERATIONS) -> tuple[Skeleton, int]:
+                       iterations: int = C.SECTION_ITERATIONS,
+                       axes: np.ndarray | None = None) -> tuple[Skeleton, int]:
     """Centre chain nodes between the walls of their perpendicular cross-section.
 
     At an interior node of a segment, away from junctions, ``n_pairs`` pairs of opposite rays
@@ -547,6 +558,9 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
     tree : :class:`jaxskel.bvh.FaceTree` of the closed mesh, in the skeleton's units
     points : (N, 3)
         The input vertices (the vertex mapping is unchanged).
+    axes : (3, 3), optional
+        The model's principal axes (:attr:`MeshGraph.axes`), from which the ray pairs' frames
+        are chosen so that they turn with the model (default: the coordinate axes).
 
     Returns
     -------
@@ -599,7 +613,7 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
         t = nodes[next_] - nodes[prev_]
         tn = np.linalg.norm(t, axis=1)
         t = t / np.where(tn > 0, tn, 1.0)[:, None]
-        u, w = perpendicular_basis(t)
+        u, w = perpendicular_basis(t, axes)
         dirs = np.cos(angle)[None, :, None] * u[:, None] + np.sin(angle)[None, :, None] * w[:, None]
         asym, shift = cast(nodes[mid], dirs)
         cap = 0.5 * skel.radii[mid]

@@ -105,6 +105,14 @@ class MeshGraph:
         return float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
 
     @cached_property
+    def axes(self) -> np.ndarray:
+        """(3, 3) rotation whose columns are the principal axes of the graph's vertices: the
+        kernels and the host's ray frames work in ``positions @ axes``, a frame that moves with
+        the model, so a rigid motion of the input moves the skeleton with it to rounding (see
+        :func:`principal_axes`)."""
+        return principal_axes(self.positions)
+
+    @cached_property
     def _tree(self):
         from .bvh import FaceTree
 
@@ -174,6 +182,28 @@ class MeshGraph:
         center = moved.mean(axis=0)
         return replace(self, positions=(moved - center) / self.scale, center=center,
                        input_vertices=pose)
+
+
+def principal_axes(points: np.ndarray) -> np.ndarray:
+    """(3, 3) proper rotation whose columns are the principal axes of ``points`` (m, 3), by
+    decreasing variance, each pointing to the side where the points' third moment along it is
+    positive (the last one completes a right-handed frame).
+
+    Coordinates in this frame, ``(points - mean) @ axes``, do not change when the points are
+    moved rigidly, so computations that are not exactly rotation-equivariant (CG stopped at a
+    tolerance on each coordinate separately, voxel volume estimates, ray frames chosen from the
+    coordinate axes) give the same answer for every placement. Where two variances are equal
+    (a sphere, a symmetric torus) the axes in their plane are arbitrary, and so is that part of
+    the frame.
+    """
+    x = np.asarray(points, dtype=np.float64)
+    x = x - x.mean(axis=0)
+    _, vecs = np.linalg.eigh(x.T @ x)
+    axes = vecs[:, ::-1].copy()
+    skew = np.sum((x @ axes) ** 3, axis=0)
+    axes[:, :2] *= np.where(skew[:2] < 0, -1.0, 1.0)
+    axes[:, 2] = np.cross(axes[:, 0], axes[:, 1])
+    return axes
 
 
 def _weld(vertices: np.ndarray, tol: float) -> np.ndarray:

@@ -140,7 +140,8 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
         nodes = np.where(moved[:, None], centred.nodes, skel.nodes)
         centred = Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root)
         info["recentred_nodes"] = int(moved.sum())
-        centred, info["section_centred_nodes"] = centre_in_sections(centred, tree, points)
+        centred, info["section_centred_nodes"] = centre_in_sections(centred, tree, points,
+                                                                     axes=graph.axes)
         centred, contained = contain(centred, points, graph.vertices, graph.inward_normals(), tree,
                                      C.CONTAIN_SPACING * graph.diagonal)
         info.update(contained)

@@ -176,7 +176,8 @@ def graph_sdf(graph, rays: int = C.SDF_RAYS, opening_degrees: float = C.SDF_OPEN
     v = graph.vertices
     n_in = graph.inward_normals()
     dirs, angles = cone_directions(rays, opening_degrees)
-    frames = np.stack([*perpendicular_basis(n_in), n_in], axis=2)   # (n, 3, 3), axis = n
+    # (n, 3, 3), axis = n; the cone's rays turn with the model (its principal axes).
+    frames = np.stack([*perpendicular_basis(n_in, graph.axes), n_in], axis=2)
     world = np.einsum("nij,rj->nri", frames, dirs)          # (n, rays, 3)
     m = len(v)
     nudge = 1e-9 * tree.diagonal

@@ -211,7 +211,8 @@ def segment_coordinates(nodes: np.ndarray, segments: list[np.ndarray], vertex_no
                 t = np.zeros(len(vs))
             else:
                 h = spacing or max(step[step > 0].min() / 8.0, total / 2000.0)
-                per = np.maximum(np.ceil(step / h).astype(int), 1)
+                # (The shortest edge's step / h is 8 exactly; rounding must not make it 9.)
+                per = np.maximum(np.ceil(step / h - 1e-9).astype(int), 1)
                 u = np.concatenate([np.arange(c) / c for c in per] + [np.array([1.0])])
                 e = np.concatenate([np.full(c, i) for i, c in enumerate(per)] + [[len(step) - 1]])
                 samples = pts[e] + u[:, None] * (pts[e + 1] - pts[e])

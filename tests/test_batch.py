@@ -166,12 +166,11 @@ def test_skeletonize_batch_of_poses_follows_each_pose(y_poses):
         assert len(s.vertex_node) == len(f.vertices)
         assert s.cycle_rank == alone.cycle_rank == 0
         assert len(s.leaves) == len(alone.leaves) == 3
-    # A rigid motion moves the skeleton with it (to within 1% of the diagonal: the host's
-    # node centring casts its ray pairs in a frame that is not rotation-invariant).
+    # A rigid motion moves the skeleton with it (each pose works in its own principal axes).
     assert len(skels[0].nodes) == len(skels[1].nodes)
     np.testing.assert_allclose(skels[0].nodes @ rot.T + [2.0, -1.0, 0.5], skels[1].nodes,
-                               atol=1e-2 * g.diagonal)
-    assert np.mean(skels[0].vertex_node == skels[1].vertex_node) > 0.95
+                               atol=1e-8 * g.diagonal)
+    np.testing.assert_array_equal(skels[0].vertex_node, skels[1].vertex_node)
 
 
 def test_skeletonize_batch_of_point_clouds(rng):

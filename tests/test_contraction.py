@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 import jaxskel
-from jaxskel import ContractionParams, ContractionWarning
+from jaxskel import ContractionParams, ContractionWarning, shapes
 from jaxskel.contraction import REASONS, size_bucket
 
 from .conftest import figure
@@ -64,6 +64,15 @@ def test_units_rigid_motion_and_padding_do_not_change_the_result(cylinder, rng):
     r2 = jaxskel.contract(jaxskel.load((moved, f.faces)))
     x1 = np.asarray(r.positions) @ q.T * 1000.0 + 12345.0
     np.testing.assert_allclose(np.asarray(r2.positions), x1, atol=1e-5 * 1000)
+    # A model whose principal axes are distinct (the cylinder's two equal ones leave its frame
+    # free up to CG's tolerance): equal to rounding.
+    y = shapes.y_shape(resolution=24).vertices
+    y = y * [1.0, 1.3, 0.8]
+    fy = shapes.y_shape(resolution=24).faces
+    a = jaxskel.contract(jaxskel.load((y, fy)))
+    b = jaxskel.contract(jaxskel.load(((y @ q.T) * 1000.0 + 12345.0, fy)))
+    np.testing.assert_allclose(np.asarray(b.positions),
+                               np.asarray(a.positions) @ q.T * 1000.0 + 12345.0, atol=1e-7)
     r3 = jaxskel.contract(g, pad=False)
     np.testing.assert_allclose(np.asarray(r3.positions), np.asarray(r.positions), atol=1e-8)
 

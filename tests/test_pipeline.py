@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 import jaxskel
-from jaxskel import quality
+from jaxskel import quality, shapes
 
 from .conftest import data_file, figure, skeleton_of
 
@@ -81,6 +82,20 @@ def test_same_input_same_output_and_invariance(rng):
     # The vertex map follows the vertices.
     d = np.linalg.norm(back[s2.vertex_node[inv]] - s.nodes[s.vertex_node], axis=1)
     assert np.median(d) < 0.5 * r
+
+
+def test_rigid_motion_and_units_give_the_same_skeleton_node_for_node():
+    """The kernels and the ray frames work in the model's principal axes, and ties are broken
+    the same way whatever the rounding, so a rigid motion and a change of units move every node
+    with the model and keep every vertex on its node."""
+    f = shapes.quadruped()
+    s = jaxskel.skeletonize((f.vertices, f.faces))
+    q = Rotation.from_euler("zyx", [2.1, -0.4, 0.9]).as_matrix()
+    shift = np.array([10.0, -3.0, 7.0])
+    s2 = jaxskel.skeletonize(((f.vertices @ q.T) * 250.0 + shift, f.faces))
+    np.testing.assert_array_equal(s2.vertex_node, s.vertex_node)
+    diag = np.linalg.norm(np.ptp(f.vertices, axis=0))
+    np.testing.assert_allclose((s2.nodes - shift) / 250.0 @ q, s.nodes, atol=1e-8 * diag)
 
 
 def test_segment_skeleton_is_coarse_and_inside():
