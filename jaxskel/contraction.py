@@ -534,8 +534,8 @@ def _scan_inputs(graph, p: ContractionParams, n_pad: int, positions=None, centre
     onto its principal axes (``@ graph.axes``; results turn back with ``@ axes.T``).
 
     Departure from the paper, which works in the input's axes: CG stopped at a tolerance on
-    each coordinate column, and the voxel volume estimate, are not rotation-equivariant, and
-    the surgery magnifies their differences: a rigid motion of the quadruped changed its
+    each coordinate column is not rotation-equivariant, and the surgery magnifies its
+    differences: a rigid motion of the quadruped changed its
     skeleton's node count (99 against 101) and moved a node by 5% of the diagonal. In the
     principal frame the kernel sees the same numbers for every placement."""
     n = graph.n

@@ -191,10 +191,9 @@ def principal_axes(points: np.ndarray) -> np.ndarray:
 
     Coordinates in this frame, ``(points - mean) @ axes``, do not change when the points are
     moved rigidly, so computations that are not exactly rotation-equivariant (CG stopped at a
-    tolerance on each coordinate separately, voxel volume estimates, ray frames chosen from the
-    coordinate axes) give the same answer for every placement. Where two variances are equal
-    (a sphere, a symmetric torus) the axes in their plane are arbitrary, and so is that part of
-    the frame.
+    tolerance on each coordinate separately, ray frames chosen from the coordinate axes) give
+    the same answer for every placement. Where two variances are equal (a sphere, a symmetric
+    torus) the axes in their plane are arbitrary, and so is that part of the frame.
     """
     x = np.asarray(points, dtype=np.float64)
     x = x - x.mean(axis=0)

@@ -91,3 +91,18 @@ def test_padding_slots_point_at_own_row():
     i, k = np.nonzero(~g.ring_mask)
     assert np.all(g.ring[i, k] == i)
     assert np.all(g.opposite[~g.opposite_mask] == np.nonzero(~g.opposite_mask)[0])
+
+
+def test_principal_axes_turn_with_the_model():
+    from scipy.spatial.transform import Rotation
+
+    from jaxskel.meshgraph import principal_axes
+
+    v = jaxskel.shapes.quadruped().vertices
+    q = Rotation.from_euler("xyz", [0.7, -1.9, 2.4]).as_matrix()
+    moved = v @ q.T + [5.0, -2.0, 1.0]
+    a, b = principal_axes(v), principal_axes(moved)
+    np.testing.assert_allclose(a.T @ a, np.eye(3), atol=1e-12)
+    assert np.isclose(np.linalg.det(a), 1.0)
+    np.testing.assert_allclose((v - v.mean(axis=0)) @ a, (moved - moved.mean(axis=0)) @ b,
+                               atol=1e-12)
