@@ -15,6 +15,7 @@ Quality figures (REFERENCE.md) against the source mesh: leaves against limbs and
 against genus (generated figures), inside fraction, median centredness.
 
     python benchmarks/tuning_heldout.py [--set clouds|meshes] [--steps 8] [--small]
+                                        [--fields wl0 sl wh_exponent] [--train-points 5000]
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import trimesh
 
 import jaxskel
 from jaxskel import quality, shapes
+from jaxskel.tune import DEFAULT_FIELDS
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 TRAIN_MESHES = ["meshes/libigl/horse_quad.obj", "meshes/libigl/bunny.off",
@@ -48,7 +50,7 @@ def noisy_cloud(fig, points: int, seed: int) -> np.ndarray:
     return p + np.random.default_rng(seed).normal(scale=0.01 * diag, size=p.shape)
 
 
-def inputs(which: str, small: bool):
+def inputs(which: str, small: bool, train_points: int | None = None):
     """(training sources, held-out [(label, source, vertices, faces, limbs, genus)])."""
     if which == "clouds":
         n = 1500 if small else 5000
@@ -58,7 +60,7 @@ def inputs(which: str, small: bool):
             [shapes.hand(), shapes.pretzel(), shapes.quadruped(), shapes.tree(),
              shapes.double_torus(), shapes.thin_limbs(), shapes.handle_figure(),
              shapes.cylinder()]
-        return ([noisy_cloud(f, n, 0) for f in train],
+        return ([noisy_cloud(f, train_points or n, 0) for f in train],
                 [(f.name, noisy_cloud(f, n, 1), f.vertices, f.faces, f.limbs, f.genus)
                  for f in held])
     if not DATA.is_dir():
@@ -77,16 +79,20 @@ def main(argv=None) -> int:
     ap.add_argument("--set", choices=("clouds", "meshes"), default="clouds")
     ap.add_argument("--steps", type=int, default=8)
     ap.add_argument("--small", action="store_true", help="two figures each way, fewer points")
+    ap.add_argument("--fields", nargs="+", default=list(DEFAULT_FIELDS),
+                    help="the parameters to fit")
+    ap.add_argument("--train-points", type=int, default=None,
+                    help="points per training cloud (default: as many as the held-out ones)")
     args = ap.parse_args(argv)
-    train, held = inputs(args.set, args.small)
+    train, held = inputs(args.set, args.small, args.train_points)
     t = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        fit = jaxskel.tune(train, steps=args.steps)
+        fit = jaxskel.tune(train, fields=args.fields, steps=args.steps)
     p = fit.params
     print(f"# {args.set}: trained on {len(train)} in {time.perf_counter() - t:.0f} s, loss "
-          f"{fit.initial:.4f} -> {fit.final:.4f}; wl0 {p.wl0:.4g}, sl {p.sl:.4g}, "
-          f"wh_exponent {p.wh_exponent:.4g}")
+          f"{fit.initial:.4f} -> {fit.final:.4f}; "
+          + ", ".join(f"{f} {getattr(p, f):.4g}" for f in args.fields))
     print("| held out | params | leaves / limbs | cycle rank / genus | inside | centredness |")
     print("|---|---|---|---|---|---|")
     rows = []
