@@ -132,23 +132,26 @@ def _use_cores(count: int) -> None:
 def _batch(args) -> int:
     _use_cores(len(args.inputs))
     import jaxskel
+    from jaxskel.constants import SKELETON_MAX_VERTICES
     from jaxskel.io import read
+    from jaxskel.meshgraph import from_read
 
     names = [Path(p).stem for p in args.inputs]
     if len(set(names)) != len(names):
         raise jaxskel.InputError("jaxskel batch: two inputs share a file name; the outputs are "
                                  "named after the inputs, so rename one.")
+    # Each file is read once: a mesh goes in as its arrays (poses are recognised from them), a
+    # cloud as its graph, whose triangulation D its preview draws.
+    items = [read(path, "jaxskel batch") for path in args.inputs]
+    sources = [(it[1], it[2]) if it[0] == "mesh"
+               else from_read(it, max_vertices=SKELETON_MAX_VERTICES) for it in items]
     params = jaxskel.ContractionParams.with_sdf() if args.sdf else None
-    skels = jaxskel.skeletonize_batch(args.inputs, params, quiet=args.quiet)
+    skels = jaxskel.skeletonize_batch(sources, params, quiet=args.quiet)
     out = Path(args.output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    for path, name, skel in zip(args.inputs, names, skels, strict=True):
-        item = read(path, "jaxskel batch")
-        vertices, faces = item[1], item[2]
-        if item[0] == "points" and args.preview:
-            # A cloud's preview draws its triangulation D.
-            g = jaxskel.load(path)
-            vertices, faces = g.vertices, g.faces
+    for source, name, skel in zip(sources, names, skels, strict=True):
+        vertices, faces = (source.vertices, source.faces) if isinstance(source, jaxskel.MeshGraph) \
+            else source
         _write(skel, vertices, faces, out / f"{name}.json", out / f"{name}.obj",
                out / f"{name}.png" if args.preview else None)
     return 0

@@ -527,6 +527,13 @@ def _kernel_arrays(graphs, p: ContractionParams, pad: bool):
     return nb, hierarchy, faces, face_mask, closed, n_pad
 
 
+def medial_targets(graph, sdf) -> np.ndarray:
+    """Host: the centring targets ``C = v − SDF/2 · n`` of seed eq. 7 (n, 3), in the graph's
+    normalised frame, for a shape diameter ``sdf`` (n,) in the input's units."""
+    return graph.positions + (0.5 * np.asarray(sdf) / graph.scale)[:, None] * \
+        graph.inward_normals()
+
+
 def _scan_inputs(graph, p: ContractionParams, n_pad: int, positions=None, centres=None,
                  sdf=None):
     """Host: one scan's padded start positions (n_pad, 3), centring targets (n_pad, 3) or None
@@ -549,8 +556,7 @@ def _scan_inputs(graph, p: ContractionParams, n_pad: int, positions=None, centre
         sdf = graph_sdf(graph)
     if p.centring:
         if centres is None:
-            centres = graph.positions + (0.5 * np.asarray(sdf) / graph.scale)[:, None] * \
-                graph.inward_normals()
+            centres = medial_targets(graph, sdf)
         c_pad = jnp.zeros((n_pad, 3), dtype=x.dtype).at[:n].set(jnp.asarray(centres) @ axes)
     if p.sdf_weights:
         s_pad = jnp.ones(n_pad, dtype=x.dtype).at[:n].set(sdf_norm(np.asarray(sdf)))
@@ -684,7 +690,7 @@ def _unturn(xs, axes):
     return jnp.einsum("bnk,bdk->bnd", xs, axes)
 
 
-def _batch_devices(devices, size: int) -> tuple | None:
+def batch_devices(devices, size: int) -> tuple | None:
     """The devices a batch of ``size`` scans is split over (None: the default device)."""
     from .errors import InputError
 
@@ -801,7 +807,7 @@ def contract_batch(graph, positions=None, params: ContractionParams | None = Non
         raise InputError(f"contract_batch: sdf has {len(sdf)} entries for {len(scans)} scans.")
     k = batch_inputs(scans, p, sdf=sdf, pad=pad, shared=shared)
     args = [k.x, k.nb, k.faces, k.face_mask, k.closed, p, k.hierarchy, k.centres, k.sdf_scale]
-    devs = _batch_devices(devices, len(scans))
+    devs = batch_devices(devices, len(scans))
     if isinstance(chunk, str) and chunk == "auto":
         # Measured on a 2-core CPU, 8 crane poses of 10k vertices: one vmap 0.71x the
         # throughput of a loop of contract, chunks of 1 0.98x (benchmarks/batch_speed.py).

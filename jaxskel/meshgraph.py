@@ -468,13 +468,22 @@ def load(source, *, bridge: bool = True, max_vertices: int | None = None, points
     >>> g.positions.shape, g.ring.shape[0]
     ((162, 3), 162)
     """
-    from .cloud import cloud_graph, mesh_cloud
-
     if isinstance(source, MeshGraph):
         return source
+    return from_read(read(source, "jaxskel.load"), bridge=bridge, max_vertices=max_vertices,
+                     points=points, k=k)
+
+
+def from_read(item, *, bridge: bool = True, max_vertices: int | None = None, points="auto",
+              k: int | None = None) -> MeshGraph:
+    """The :class:`MeshGraph` of what :func:`jaxskel.io.read` returned (``("mesh", vertices,
+    faces)`` or ``("points", points, normals)``), with the options of :func:`load`: for
+    callers that read a source once and need both its arrays and its graph."""
+    from .cloud import cloud_graph, mesh_cloud
+
     if points not in ("auto", True, False):
         raise InputError(f"jaxskel.load(points={points!r}): use 'auto', True or False.")
-    kind, a, b = read(source, "jaxskel.load")
+    kind, a, b = item
     if kind == "points":
         if points is False:
             raise InputError("jaxskel.load(points=False): the input is a point cloud, which "

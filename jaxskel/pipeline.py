@@ -23,7 +23,7 @@ from .curve import (
     recentre,
     segment_skeleton,
 )
-from .meshgraph import MeshGraph, load
+from .meshgraph import MeshGraph, from_read, load
 from .sdf import graph_sdf
 from .sheet import absorbed_nodes, sheet_complex, sheet_nodes, sheet_vertices
 from .simplify import collapse, refine_embedding
@@ -392,7 +392,7 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         One per scan, in order; ``vertex_node`` covers each scan's input vertices, and
         ``diagnostics["batch"]`` says how the batch was formed.
     """
-    from .contraction import _batch_devices, contract_batch
+    from .contraction import batch_devices, contract_batch
     from .errors import InputError
     from .io import read
 
@@ -411,15 +411,15 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
     if len(meshes) == len(items) and all(
             m[1].shape == meshes[0][1].shape and np.array_equal(m[2], meshes[0][2])
             for m in meshes):
-        graph = load((meshes[0][1], meshes[0][2]), **load_kw)
+        graph = from_read(meshes[0], **load_kw)
         if graph.report.get("cloud"):
             graph = None  # not a closed manifold: the point path has no shared neighbourhoods
     if graph is not None:
         scans = [graph.posed(m[1]) for m in meshes]
         kind = "poses"
     else:
-        # From the sources themselves: a cloud file's own normals come with it.
-        scans = [s if isinstance(s, MeshGraph) else load(s, **load_kw) for s in sources]
+        # Each from what was read of it (a cloud file's own normals come with it).
+        scans = [it if isinstance(it, MeshGraph) else from_read(it, **load_kw) for it in items]
         kind = "scans"
     timings["load"] = time.perf_counter() - t0
     say(f"batch of {len(scans)} {kind}" + (" sharing one graph" if kind == "poses" else ""))
@@ -427,7 +427,8 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         _describe(g, say)
     sdfs = [_shape_diameter(g, p, say, timings) for g in scans] if p.uses_sdf else None
 
-    devs = _batch_devices(devices, len(scans))
+    devs = batch_devices(devices, len(scans))
+    n_devices = 1 if devs is None else len(devs)
     t = time.perf_counter()
     if kind == "poses":
         batch = contract_batch(graph, np.stack([m[1] for m in meshes]), p, sdf=sdfs,
@@ -437,7 +438,7 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         results = contract_batch(scans, params=p, sdf=sdfs, devices=devs)
     jax.block_until_ready([r.normalised for r in results])
     timings["contract"] = time.perf_counter() - t
-    say(f"batch contracted in {timings['contract']:.2f} s on {len(devs or (1,))} device(s)")
+    say(f"batch contracted in {timings['contract']:.2f} s on {n_devices} device(s)")
     out = []
     for b, (g, r) in enumerate(zip(scans, results, strict=True)):
         own = dict(timings, contract=timings["contract"] / len(scans))
@@ -447,6 +448,6 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         skel = _finish(g, r, None if sdfs is None else sdfs[b], p, segments, reliable, say,
                        own, time.perf_counter() - share)
         out.append(skel.with_(diagnostics={**skel.diagnostics, "batch": {
-            "kind": kind, "size": len(scans), "index": b, "devices": len(devs or (1,)),
+            "kind": kind, "size": len(scans), "index": b, "devices": n_devices,
             "contract_seconds": timings["contract"]}}))
     return out

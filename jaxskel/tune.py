@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import laplacian as lap
-from .contraction import ContractionParams, batch_inputs, contract_inputs
+from .contraction import ContractionParams, batch_inputs, contract_inputs, medial_targets
 from .errors import InputError
 from .meshgraph import MeshGraph, load
 from .sdf import graph_sdf
@@ -71,7 +71,7 @@ def target(graph: MeshGraph, sdf=None, nb: lap.Neighbourhoods | None = None) -> 
     n, n_pad = graph.n, nb.ring.shape[0]
     radius = 0.5 * sdf / graph.scale
     radius = np.maximum(radius, 1e-6 * np.median(radius))
-    centres = graph.positions + radius[:, None] * graph.inward_normals()
+    centres = medial_targets(graph, sdf)
     pad = np.zeros((n_pad - n, 3))
     return Target(jnp.asarray(np.concatenate([graph.positions, pad])), nb,
                   jnp.asarray(np.concatenate([centres, pad])),

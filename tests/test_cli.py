@@ -135,6 +135,22 @@ def test_batch_writes_one_skeleton_per_pose(tmp_path, capsys):
     assert "share a file name" in capsys.readouterr().err
 
 
+def test_batch_of_point_cloud_files(tmp_path):
+    f = figure("cylinder", 30)
+    mesh = trimesh.Trimesh(f.vertices, f.faces)
+    paths = []
+    for n, seed in ((1200, 0), (1500, 1)):
+        paths.append(tmp_path / f"scan{seed}.xyz")
+        np.savetxt(paths[-1], trimesh.sample.sample_surface(mesh, n, seed=seed)[0])
+    out = tmp_path / "out"
+    assert main(["batch", *map(str, paths), "-o", str(out), "--preview", "-q"]) == 0
+    for path, n in zip(paths, (1200, 1500), strict=True):
+        d = json.loads((out / f"{path.stem}.json").read_text())
+        assert len(d["vertex_node"]) == n
+        assert d["diagnostics"]["batch"]["kind"] == "scans"
+        assert len(d["edges"]) > 0 and (out / f"{path.stem}.png").stat().st_size > 0
+
+
 def test_batch_command_shows_jax_one_cpu_device_per_core():
     """Before JAX's first computation (a fresh process), at most one device per scan."""
     script = ("import jax; from jaxskel.cli import _use_cores; _use_cores({}); "
