@@ -44,12 +44,23 @@ MODES = {
 }
 
 
+#: Limbs of real figures, counted by eye on the meshes (the thin-limbs acceptance of the SDF
+#: weights needs figures whose limbs are known).
+REAL_LIMBS = {
+    "meshes/libigl/horse_quad.obj": 7,  # 4 legs, head, 2 ears
+    "meshes/libigl/cheburashka.off": 6,  # 2 ears, 2 arms, 2 feet
+    "meshes/libigl/octopus-low.mesh": 8,  # 8 arms
+    "poses/sumner_camel_gallop_pyfm/camel-gallop-03.off": 6,  # 4 legs, head, tail
+}
+
+
 def cases(max_vertices: int):
     out = [(f"shapes.{f.name}", f.vertices, f.faces, f.genus, f.limbs)
            for f in (jaxskel.shapes.c_shape(), jaxskel.shapes.s_shape())]
     out += [(f"shapes.{f.name}", f.vertices, f.faces, f.genus, f.limbs)
             for f in jaxskel.shapes.figures()]
-    return out + closed_meshes(max_vertices)
+    return out + [(label, v, f, genus, REAL_LIMBS.get(label, limbs))
+                  for label, v, f, genus, limbs in closed_meshes(max_vertices)]
 
 
 def run(vertices, faces, params, reliable=None) -> dict:

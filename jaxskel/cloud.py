@@ -30,7 +30,7 @@ from scipy.spatial import cKDTree
 from . import constants as C
 from .bvh import perpendicular_basis
 from .errors import InputError
-from .io import check_finite
+from .io import check_finite, unique_rows
 
 __all__ = ["cloud_graph", "default_k", "estimate_normals", "local_rings", "mesh_cloud",
            "subsample", "surface_variation"]
@@ -436,7 +436,7 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
     nxt = np.where(slot + 1 < size[:, None], slot + 1, 0)
     centre = np.repeat(np.arange(n)[:, None], K, axis=1)
     tri = np.stack([centre, ring_cols, np.take_along_axis(ring_cols, nxt, axis=1)], axis=2)[closed]
-    faces = np.unique(np.sort(tri, axis=1), axis=0) if len(tri) else np.zeros((0, 3), np.int64)
+    faces = unique_rows(np.sort(tri, axis=1)) if len(tri) else np.zeros((0, 3), np.int64)
     if len(faces):  # orient D along the normals, as a mesh's faces would be
         fn = np.cross(pos[faces[:, 1]] - pos[faces[:, 0]], pos[faces[:, 2]] - pos[faces[:, 0]])
         flip = np.einsum("fd,fd->f", fn, nrm[faces].sum(axis=1)) < 0
@@ -449,7 +449,7 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
     rows = np.repeat(np.flatnonzero(lonely), K)
     cols = idx[lonely].ravel()
     ok = mask[lonely].ravel()
-    extra = np.unique(np.sort(np.stack([rows[ok], cols[ok]], axis=1), axis=1), axis=0)
+    extra = unique_rows(np.sort(np.stack([rows[ok], cols[ok]], axis=1), axis=1))
     # Departs from the seed: the weights come from D, not from each point's own ring. The
     # rings of neighbouring points disagree a little, so per-ring weights give a non-symmetric
     # L, and CG on its normal equations needs 4× the iterations (measured: 84-106 against

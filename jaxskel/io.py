@@ -211,12 +211,39 @@ def _read_medit(path: Path, where: str) -> trimesh.Trimesh:
         # The boundary: tet faces that belong to one tet only, oriented outwards.
         tri = np.concatenate([tets[:, [0, 2, 1]], tets[:, [0, 1, 3]], tets[:, [0, 3, 2]],
                               tets[:, [1, 2, 3]]])
-        _, inverse, count = np.unique(np.sort(tri, axis=1), axis=0, return_inverse=True,
-                                      return_counts=True)
-        faces = tri[count[inverse.ravel()] == 1]
+        _, inverse, count = unique_rows(np.sort(tri, axis=1), return_inverse=True,
+                                        return_counts=True)
+        faces = tri[count[inverse] == 1]
     else:
         faces = np.zeros((0, 3), np.int64)
     return trimesh.Trimesh(vertices, faces, process=False)
+
+
+def unique_rows(rows: np.ndarray, return_index: bool = False, return_inverse: bool = False,
+                return_counts: bool = False):
+    """``np.unique(rows, axis=0, ...)`` for (M, K) non-negative integer rows, K ≤ 3, in the same
+    lexicographic order, through one scalar key per row: several times faster than sorting
+    rows (edge and face tables of large meshes)."""
+    rows = np.asarray(rows, dtype=np.int64)
+    m, k = rows.shape
+    base = int(rows.max(initial=-1)) + 1
+    if base ** k >= 2 ** 62:  # the key would overflow int64
+        out = np.unique(rows, axis=0, return_index=return_index,
+                        return_inverse=return_inverse, return_counts=return_counts)
+    else:
+        key = rows[:, 0].copy()
+        for c in range(1, k):
+            key = key * base + rows[:, c]
+        out = np.unique(key, return_index=return_index, return_inverse=return_inverse,
+                        return_counts=return_counts)
+        flat = out[0] if isinstance(out, tuple) else out
+        decoded = np.empty((len(flat), k), np.int64)
+        for c in range(k - 1, -1, -1):
+            flat, decoded[:, c] = np.divmod(flat, base)
+        out = (decoded, *out[1:]) if isinstance(out, tuple) else decoded
+    if not isinstance(out, tuple):
+        return out
+    return tuple(a.ravel() if i and a.ndim > 1 else a for i, a in enumerate(out))
 
 
 def _check_file(path: Path, where: str) -> None:

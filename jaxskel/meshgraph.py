@@ -22,7 +22,7 @@ from scipy.spatial import cKDTree
 
 from . import constants as C
 from .errors import InputError
-from .io import read
+from .io import read, unique_rows
 
 #: At most this many triangles per edge contribute opposite angles; the rest of a non-manifold
 #: fan is ignored (such inputs are better served by the point path).
@@ -229,8 +229,8 @@ def _undirected_edges(faces: np.ndarray):
     b = faces[:, [1, 2, 0]].ravel()
     o = faces[:, [2, 0, 1]].ravel()
     lo, hi = np.minimum(a, b), np.maximum(a, b)
-    keys, inverse = np.unique(np.stack([lo, hi], axis=1), axis=0, return_inverse=True)
-    return keys, inverse.ravel(), o
+    keys, inverse = unique_rows(np.stack([lo, hi], axis=1), return_inverse=True)
+    return keys, inverse, o
 
 
 def _spurious_faces(v: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -358,7 +358,7 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
     f = f[~degenerate]
     report["degenerate_faces"] = int(degenerate.sum())
     # Duplicate faces (same vertex set, either orientation): keep the first.
-    _, first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+    _, first = unique_rows(np.sort(f, axis=1), return_index=True)
     report["duplicate_faces"] = int(len(f) - len(first))
     f = f[np.sort(first)]
     if len(f):
@@ -395,7 +395,7 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
     positions = (pos - center) / scale
     keys, inverse, _ = _undirected_edges(faces_g)
     per_edge = np.bincount(inverse, minlength=len(keys))
-    directed = np.unique(faces_g[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=0)
+    directed = unique_rows(faces_g[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2))
     # Closed and consistently oriented: every edge in two faces, every half-edge once.
     report["closed"] = bool(np.all(per_edge == 2) and len(directed) == 3 * len(faces_g))
     if bridge:

@@ -24,6 +24,7 @@ from scipy.spatial import cKDTree
 
 from .bvh import _MAX_PAIRS, _WINDING_BETA, FaceTree, _diagonal, perpendicular_basis
 from .errors import InputError
+from .io import unique_rows
 
 __all__ = [
     "axis_coverage",
@@ -309,7 +310,7 @@ def _euler_genus(f: np.ndarray) -> int:
     local = local.reshape(f.shape)
     n_used = len(used)
     e = np.sort(np.concatenate([local[:, [0, 1]], local[:, [1, 2]], local[:, [2, 0]]]), axis=1)
-    e = np.unique(e, axis=0)
+    e = unique_rows(e)
     adj = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_used, n_used)).tocsr()
     n_comp, _ = connected_components(adj, directed=False)
     chi = n_used - len(e) + len(f)

@@ -109,3 +109,21 @@ def test_medit_mesh(tmp_path):
     (tmp_path / "bad.mesh").write_text("Vertices\n3\n0 0 zero 0\n")
     with pytest.raises(InputError, match="MEDIT"):
         read(tmp_path / "bad.mesh")
+
+
+def test_unique_rows_matches_numpy():
+    from jaxskel.io import unique_rows
+
+    rng = np.random.default_rng(0)
+    for k in (2, 3):
+        rows = rng.integers(0, 40, (500, k))
+        want = np.unique(rows, axis=0, return_index=True, return_inverse=True,
+                         return_counts=True)
+        got = unique_rows(rows, return_index=True, return_inverse=True, return_counts=True)
+        for a, b in zip(want, got, strict=True):
+            np.testing.assert_array_equal(a.reshape(b.shape), b)
+        np.testing.assert_array_equal(unique_rows(rows), want[0])
+    # Keys that would overflow int64 fall back to numpy's row sort.
+    big = np.array([[2 ** 40, 1, 0], [0, 2, 2 ** 40], [2 ** 40, 1, 0]])
+    np.testing.assert_array_equal(unique_rows(big), np.unique(big, axis=0))
+    assert unique_rows(np.zeros((0, 2), np.int64)).shape == (0, 2)
