@@ -104,7 +104,8 @@ SHEET_MIN_FRACTION = 0.05
 #: Spacing of sheet nodes, in the graph's normalised frame (RMS radius 1).
 SHEET_CELL = 0.2
 #: SDF grouping (seed eq. 8) merges only nodes whose vertices, in contracted space, still spread
-#: over more than this fraction of SDF/2 (RMS): the parts that did not contract.
+#: across the curve (RMS, the middle principal axis) over more than this fraction of SDF/2: the
+#: parts that did not contract.
 GROUP_SPREAD = 0.25
 #: Reliable mapping (visibility.py): nearest skeleton nodes tried for a vertex that does not see
 #: its own node.

@@ -78,6 +78,21 @@ def _sheet_split(graph: MeshGraph, contracted: np.ndarray):
     return interior, sheet_face
 
 
+def _cross_spread(contracted: np.ndarray, node_of: np.ndarray, k: int) -> np.ndarray:
+    """(k,) RMS spread of each node's contracted vertices *across* the curve, in the
+    normalised frame: the square root of the middle eigenvalue of their covariance. A node of a
+    contracted tube covers a stretch of curve, so its vertices spread along it (the largest
+    eigenvalue) however well the tube contracted; a part that did not contract spreads in two
+    or three directions."""
+    count = np.maximum(np.bincount(node_of, minlength=k), 1).astype(np.float64)
+    mean = np.stack([np.bincount(node_of, weights=contracted[:, a], minlength=k)
+                     for a in range(3)], axis=1) / count[:, None]
+    d = contracted - mean[node_of]
+    cov = np.stack([np.bincount(node_of, weights=d[:, a] * d[:, b], minlength=k)
+                    for a in range(3) for b in range(3)], axis=1).reshape(k, 3, 3)
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(cov / count[:, None, None])[:, 1], 0.0))
+
+
 def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, ggt, gmt, info):
     """Refinement, grouping, merging, pruning, centring and containment of the surgery's graph,
     over the input vertices that are not ``excluded``; nodes made only of ``interior`` sheet
@@ -96,20 +111,18 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
         # the condition to its surgery's collapses; here the surgery runs unchanged and the
         # grouping merges adjacent nodes of its result, never across a triangle of nodes (a
         # loop) and never a leaf into a junction (a limb). And only nodes that did not contract
-        # group: those whose vertices still spread, in contracted space, over more than
-        # GROUP_SPREAD · SDF/2. The seed's aim is that "contracted parts remain unchanged";
-        # grouping every node within ggt · diag coarsens well-contracted skeletons and took
-        # the torus's median centredness from 0.006 to 0.017.
+        # group: those whose vertices still spread, in contracted space, across the curve over
+        # more than GROUP_SPREAD · SDF/2. The seed's aim is that "contracted parts remain
+        # unchanged"; grouping every node within ggt · diag coarsens well-contracted skeletons
+        # and took the torus's median centredness from 0.006 to 0.017, and so did counting the
+        # spread along the curve, which every node of a contracted tube has.
         k = len(base.nodes)
         per_vertex = np.asarray(sdf, dtype=np.float64)[graph.vertex_of_input][~excluded]
         cnt = np.bincount(base.vertex_node, minlength=k)
         node_sdf = np.bincount(base.vertex_node, weights=per_vertex, minlength=k) / \
             np.maximum(cnt, 1)
         node_sdf[cnt == 0] = np.median(per_vertex)
-        of = col.node_of_vertex
-        gap = np.sum((contracted - col.nodes[of]) ** 2, axis=1)
-        spread = np.sqrt(np.bincount(of, weights=gap, minlength=len(col.nodes)) /
-                         np.maximum(np.bincount(of, minlength=len(col.nodes)), 1))[kept]
+        spread = _cross_spread(contracted, col.node_of_vertex, len(col.nodes))[kept]
         loose = spread * graph.scale > C.GROUP_SPREAD * node_sdf / 2.0
         limit = np.maximum(np.where(loose, ggt * graph.diagonal + gmt * node_sdf / 2.0, 0.0),
                            C.MERGE_RELATIVE * base.radii)

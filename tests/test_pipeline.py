@@ -129,3 +129,29 @@ def test_real_closed_meshes_keep_their_topology(rel, genus):
     assert quality.genus(g.faces, g.n) == genus
     assert s.cycle_rank == genus
     assert np.isfinite(s.nodes).all() and len(s.vertex_node) == len(g.input_vertices)
+
+
+def test_cross_spread_ignores_the_spread_along_the_curve():
+    from jaxskel.pipeline import _cross_spread
+
+    t = np.linspace(0.0, 1.0, 50)
+    line = np.stack([t, 2 * t, -t], axis=1)
+    rng = np.random.default_rng(0)
+    disc = np.concatenate([rng.normal(size=(50, 2)) * 0.1, np.zeros((50, 1))], axis=1)
+    spread = _cross_spread(np.concatenate([line, disc]), np.repeat([0, 1], 50), 2)
+    assert spread[0] < 1e-6
+    assert 0.05 < spread[1] < 0.15
+
+
+def test_sdf_grouping_leaves_a_contracted_torus_alone():
+    # A contracted tube's node covers a stretch of curve: spread along it is not "loose".
+    # (Counting it grouped 13 of the torus's nodes and tripled its median centredness.)
+    from jaxskel.pipeline import skeleton_from_contraction
+    from jaxskel.sdf import graph_sdf
+
+    g = jaxskel.load(shapes.torus())
+    r = jaxskel.contract(g)
+    plain, _ = skeleton_from_contraction(g, np.asarray(r.normalised))
+    grouped, info = skeleton_from_contraction(g, np.asarray(r.normalised), sdf=graph_sdf(g))
+    assert info["loose_nodes"] == 0 and info["grouped_nodes"] == 0
+    assert len(grouped.nodes) == len(plain.nodes) and grouped.cycle_rank == 1
