@@ -30,7 +30,6 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import trimesh
 from scipy.spatial import cKDTree
 
 import jaxskel
@@ -39,13 +38,6 @@ from jaxskel.constants import SKELETON_MAX_VERTICES
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".mesh")
-
-
-def sample(vertices, faces, n, noise, seed=0):
-    mesh = trimesh.Trimesh(vertices, faces, process=False)
-    pts, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
-    rng = np.random.default_rng(seed)
-    return pts + rng.normal(scale=noise * np.linalg.norm(mesh.extents), size=pts.shape)
 
 
 def timed(source, **kw):
@@ -70,9 +62,9 @@ def figure_rows(args):
         if args.only and args.only not in fig.name:
             continue
         cases = [("mesh", (fig.vertices, fig.faces)),
-                 ("cloud", sample(fig.vertices, fig.faces, args.points, 0.0)),
+                 ("cloud", fig.scan(args.points)),
                  (f"cloud {100 * args.noise:g}% noise",
-                  sample(fig.vertices, fig.faces, args.points, args.noise))]
+                  fig.scan(args.points, args.noise))]
         for kind, source in cases:
             skel, seconds = timed(source)
             s = quality.summarize(fig.vertices, fig.faces, skel.nodes, skel.edges)
@@ -135,7 +127,7 @@ def real_rows(args):
 def speed_rows(args):
     fig = jaxskel.shapes.quadruped()
     cases = [("mesh", (fig.vertices, fig.faces))]
-    cases += [(f"cloud {n}", sample(fig.vertices, fig.faces, n, 0.0)) for n in args.sizes]
+    cases += [(f"cloud {n}", fig.scan(n)) for n in args.sizes]
     rows = []
     for name, source in cases:
         skel, cold = timed(source)

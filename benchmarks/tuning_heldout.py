@@ -27,12 +27,12 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 import jaxskel
 from jaxskel import quality, shapes
 from jaxskel.tune import DEFAULT_FIELDS
 
+NOISE = 0.01  # of the bounding-box diagonal
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 TRAIN_MESHES = ["meshes/libigl/horse_quad.obj", "meshes/libigl/bunny.off",
                 "meshes/libigl/screwdriver.off", "meshes/libigl/decimated-knight.off"]
@@ -41,13 +41,6 @@ HELD_MESHES = ["meshes/libigl/cheburashka.off", "meshes/libigl/fertility.off",
                "meshes/tendocat/teddy.off", "meshes/trimesh/busted.STL", "meshes/libigl/bumpy.off",
                "meshes/jjcao_cloudcontr/simplejoint_v4770.off",
                "textured/spot/spot_quadrangulated.obj", "rigged/cragl_cow/cow_clean.obj"]
-
-
-def noisy_cloud(fig, points: int, seed: int) -> np.ndarray:
-    mesh = trimesh.Trimesh(fig.vertices, fig.faces)
-    p = trimesh.sample.sample_surface(mesh, points, seed=seed)[0]
-    diag = float(np.linalg.norm(np.ptp(fig.vertices, axis=0)))
-    return p + np.random.default_rng(seed).normal(scale=0.01 * diag, size=p.shape)
 
 
 def inputs(which: str, small: bool, train_points: int | None = None):
@@ -60,8 +53,8 @@ def inputs(which: str, small: bool, train_points: int | None = None):
             [shapes.hand(), shapes.pretzel(), shapes.quadruped(), shapes.tree(),
              shapes.double_torus(), shapes.thin_limbs(), shapes.handle_figure(),
              shapes.cylinder()]
-        return ([noisy_cloud(f, train_points or n, 0) for f in train],
-                [(f.name, noisy_cloud(f, n, 1), f.vertices, f.faces, f.limbs, f.genus)
+        return ([f.scan(train_points or n, NOISE, 0) for f in train],
+                [(f.name, f.scan(n, NOISE, 1), f.vertices, f.faces, f.limbs, f.genus)
                  for f in held])
     if not DATA.is_dir():
         sys.exit(f"{DATA} not found: the meshes set needs the shared data.")

@@ -636,6 +636,17 @@ class Figure:
                     f"shapes {sheet[0].shape}, {sheet[1].shape}, {sheet[2].shape}."
                 )
 
+    def scan(self, points: int, noise: float = 0.0, seed: int = 0) -> np.ndarray:
+        """A synthetic scan: ``(points, 3)`` samples, uniform over the surface's area (trimesh,
+        ``seed``), plus Gaussian noise of standard deviation ``noise`` × the bounding-box
+        diagonal (same ``seed``), in figure units."""
+        import trimesh
+
+        mesh = trimesh.Trimesh(self.vertices, self.faces, process=False)
+        pts, _ = trimesh.sample.sample_surface(mesh, int(points), seed=seed)
+        rng = np.random.default_rng(seed)
+        return pts + rng.normal(scale=noise * np.linalg.norm(mesh.extents), size=pts.shape)
+
 
 @dataclass(frozen=True)
 class _Tube:

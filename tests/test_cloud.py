@@ -11,17 +11,9 @@ from jaxskel import InputError, shapes
 from jaxskel.cloud import cloud_graph, default_k, estimate_normals, local_rings, mesh_cloud
 
 
-def sample(figure, n=2500, noise=0.0, seed=0):
-    """n points on a figure's surface, with Gaussian noise of `noise` × its diagonal."""
-    mesh = trimesh.Trimesh(figure.vertices, figure.faces)
-    pts, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
-    rng = np.random.default_rng(seed)
-    return pts + rng.normal(scale=noise * np.linalg.norm(mesh.extents), size=pts.shape)
-
-
 @pytest.fixture(scope="module")
 def capsule_points():
-    return sample(shapes.cylinder(), 2000)
+    return shapes.cylinder().scan(2000)
 
 
 def test_default_k_is_the_seeds():
@@ -70,7 +62,7 @@ def test_sphere_vertices_give_back_the_sphere():
 
 def test_normals_are_oriented_outwards_on_a_torus():
     fig = shapes.torus()
-    pts = sample(fig, 3000)
+    pts = fig.scan(3000)
     n = estimate_normals(pts)
     core = pts.copy()
     core[:, 2] = 0.0
@@ -109,7 +101,7 @@ def test_capsule_cloud_gives_its_axis(capsule_points):
 @pytest.mark.parametrize("figure", [shapes.torus, shapes.double_torus, shapes.star])
 def test_cloud_topology_on_figures(figure):
     fig = figure()
-    skel = jaxskel.skeletonize(sample(fig, 5000))
+    skel = jaxskel.skeletonize(fig.scan(5000))
     assert skel.cycle_rank == fig.genus
     assert len(skel.leaves) == fig.limbs
 
@@ -211,14 +203,14 @@ def test_outliers_are_mapped_and_do_not_break_the_skeleton(capsule_points):
 
 def test_noisy_cloud_is_finite_with_the_right_leaves():
     fig = shapes.cylinder()
-    skel = jaxskel.skeletonize(sample(fig, 2500, noise=0.005))
+    skel = jaxskel.skeletonize(fig.scan(2500, noise=0.005))
     assert np.isfinite(skel.nodes).all()
     assert len(skel.leaves) == 2 and skel.cycle_rank == 0
 
 
 def test_varying_density():
     fig = shapes.cylinder()
-    pts = sample(fig, 6000, seed=4)
+    pts = fig.scan(6000, seed=4)
     keep = (pts[:, 0] < 0) | (np.random.default_rng(4).random(len(pts)) < 0.25)  # 4:1 density
     skel = jaxskel.skeletonize(pts[keep])
     assert skel.cycle_rank == 0 and len(skel.leaves) == 2
@@ -283,7 +275,7 @@ def test_mesh_cloud_samples_large_faces_only():
 def test_noisy_clouds_take_more_neighbours(capsule_points):
     from jaxskel import constants as C
 
-    noisy = sample(shapes.cylinder(), 2000, noise=0.01)
+    noisy = shapes.cylinder().scan(2000, noise=0.01)
     clean, rough = jaxskel.load(capsule_points), jaxskel.load(noisy)
     assert clean.report["surface_variation"] < C.CLOUD_NOISY_VARIATION < \
         rough.report["surface_variation"]

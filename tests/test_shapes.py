@@ -430,3 +430,18 @@ def test_figure_sheet_must_be_a_mesh_with_radii():
         )
     with pytest.raises(ValueError):
         fig.sheet[0][0, 0] = 1.0
+
+
+def test_scan_samples_the_surface_with_the_noise_asked_for():
+    fig = shapes.cylinder()
+    clean = fig.scan(2000, seed=3)
+    assert clean.shape == (2000, 3)
+    np.testing.assert_array_equal(clean, fig.scan(2000, seed=3))
+    # Clean samples lie on the surface: the mesh's own points are within a chord of them.
+    mesh_dist = cKDTree(fig.vertices).query(clean)[0]
+    assert mesh_dist.max() < 0.1
+    noisy = fig.scan(2000, noise=0.01, seed=3)
+    diag = np.linalg.norm(np.ptp(fig.vertices, axis=0))
+    offset = np.linalg.norm(noisy - clean, axis=1) / diag
+    # Per axis 0.01 of the diagonal: the 3D offset's RMS is 0.01·√3.
+    assert abs(np.sqrt(np.mean(offset ** 2)) - 0.01 * np.sqrt(3)) < 0.002
