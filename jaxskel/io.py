@@ -221,13 +221,14 @@ def _read_medit(path: Path, where: str) -> trimesh.Trimesh:
 
 def unique_rows(rows: np.ndarray, return_index: bool = False, return_inverse: bool = False,
                 return_counts: bool = False):
-    """``np.unique(rows, axis=0, ...)`` for (M, K) non-negative integer rows, K ≤ 3, in the same
+    """``np.unique(rows, axis=0, ...)`` for (M, K) non-negative integer rows, in the same
     lexicographic order, through one scalar key per row: several times faster than sorting
-    rows (edge and face tables of large meshes)."""
+    rows (edge and face tables of large meshes). Falls back to numpy's row sort when the key
+    would overflow int64."""
     rows = np.asarray(rows, dtype=np.int64)
-    m, k = rows.shape
+    k = rows.shape[1]
     base = int(rows.max(initial=-1)) + 1
-    if base ** k >= 2 ** 62:  # the key would overflow int64
+    if base ** k >= 2 ** 62:
         out = np.unique(rows, axis=0, return_index=return_index,
                         return_inverse=return_inverse, return_counts=return_counts)
     else:
