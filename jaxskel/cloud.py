@@ -30,7 +30,7 @@ from scipy.spatial import cKDTree
 from . import constants as C
 from .bvh import perpendicular_basis
 from .errors import InputError
-from .io import check_finite, unique_rows
+from .io import check_finite, unique_rows, unique_values
 
 __all__ = ["cloud_graph", "default_k", "estimate_normals", "local_rings", "mesh_cloud",
            "subsample", "surface_variation"]
@@ -460,7 +460,7 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
     info = {
         "cloud": True, "closed": False,
         "input_vertices": len(x_in) if input_points is None else len(input_points), "points": n,
-        "welded": int(len(x_in) - len(np.unique(rep))), "outliers": int(outlier.sum()),
+        "welded": int(len(x_in) - len(unique_values(rep))), "outliers": int(outlier.sum()),
         "k": k, "normals": report_normals,
         "surface_variation": None if variation is None else float(variation),
         "degenerate_neighbourhoods": int(lonely.sum()), "triangles": int(len(faces)),

@@ -18,6 +18,7 @@ import warnings
 import numpy as np
 
 from .errors import ContractionWarning
+from .io import unique_values
 
 __all__ = ["decimate"]
 
@@ -77,7 +78,7 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, max_vertices: int
         f2 = np.asarray(f2, dtype=np.int64)
         mapping = np.asarray(mapping, dtype=np.int64)
         ok = (len(f2) > 0 and mapping.min() >= 0 and mapping.max() < len(v2)
-              and len(np.unique(f2)) == len(v2) and _euler(len(v2), f2) == chi
+              and len(unique_values(f2)) == len(v2) and _euler(len(v2), f2) == chi
               and (not closed or bool(np.all(_edge_counts(f2) == 2))))
         if ok:
             # Positions of the decimated vertices: the optimal quadric points. Degenerate

@@ -219,6 +219,14 @@ def _read_medit(path: Path, where: str) -> trimesh.Trimesh:
     return trimesh.Trimesh(vertices, faces, process=False)
 
 
+def unique_values(values) -> np.ndarray:
+    """The sorted distinct values of an integer array (any shape), like ``np.unique(values)``
+    without flags, by one sort: numpy 2.4's hash-based path for that case is 25× slower on the
+    2.4M half-edges of a 400k-vertex mesh (1.77 s against 0.06 s)."""
+    v = np.sort(np.asarray(values).ravel())
+    return v[np.concatenate([[True], v[1:] != v[:-1]])] if len(v) else v
+
+
 def unique_rows(rows: np.ndarray, return_index: bool = False, return_inverse: bool = False,
                 return_counts: bool = False):
     """``np.unique(rows, axis=0, ...)`` for (M, K) non-negative integer rows, in the same
@@ -236,7 +244,8 @@ def unique_rows(rows: np.ndarray, return_index: bool = False, return_inverse: bo
         for c in range(1, k):
             key = key * base + rows[:, c]
         out = np.unique(key, return_index=return_index, return_inverse=return_inverse,
-                        return_counts=return_counts)
+                        return_counts=return_counts) \
+            if return_index or return_inverse or return_counts else unique_values(key)
         flat = out[0] if isinstance(out, tuple) else out
         decoded = np.empty((len(flat), k), np.int64)
         for c in range(k - 1, -1, -1):

@@ -22,7 +22,7 @@ from scipy.spatial import cKDTree
 
 from . import constants as C
 from .errors import InputError
-from .io import read, unique_rows
+from .io import read, unique_rows, unique_values
 
 #: At most this many triangles per edge contribute opposite angles; the rest of a non-manifold
 #: fan is ignored (such inputs are better served by the point path).
@@ -370,7 +370,7 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
             "jaxskel.load: no usable triangle remains after removing degenerate and duplicate "
             "faces. The mesh has no area to contract."
         )
-    used = np.unique(f)
+    used = unique_values(f)
     graph_of_vertex = np.full(len(vertices), -1, dtype=np.int64)
     graph_of_vertex[used] = np.arange(len(used))
     faces_g = graph_of_vertex[f]

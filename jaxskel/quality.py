@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 
 from .bvh import _MAX_PAIRS, _WINDING_BETA, FaceTree, _diagonal, perpendicular_basis
 from .errors import InputError
-from .io import unique_rows
+from .io import unique_rows, unique_values
 
 __all__ = [
     "axis_coverage",
@@ -261,7 +261,7 @@ def is_closed_manifold(faces) -> bool:
         shape=(n_corner, n_corner),
     ).tocsr()
     n_comp, _ = connected_components(adj, directed=False)
-    return bool(n_comp == len(np.unique(f)))
+    return bool(n_comp == len(unique_values(f)))
 
 
 def genus(faces, n_vertices: int | None = None) -> int:

@@ -127,3 +127,11 @@ def test_unique_rows_matches_numpy():
     big = np.array([[2 ** 40, 1, 0], [0, 2, 2 ** 40], [2 ** 40, 1, 0]])
     np.testing.assert_array_equal(unique_rows(big), np.unique(big, axis=0))
     assert unique_rows(np.zeros((0, 2), np.int64)).shape == (0, 2)
+
+
+def test_unique_values_matches_numpy():
+    from jaxskel.io import unique_values
+
+    x = np.random.default_rng(1).integers(0, 50, (300, 3))
+    np.testing.assert_array_equal(unique_values(x), np.unique(x))
+    assert unique_values(np.zeros(0, np.int64)).shape == (0,)
