@@ -234,26 +234,19 @@ def unique_rows(rows: np.ndarray, return_index: bool = False, return_inverse: bo
     rows (edge and face tables of large meshes). Falls back to numpy's row sort when the key
     would overflow int64."""
     rows = np.asarray(rows, dtype=np.int64)
+    flags = {"return_index": return_index, "return_inverse": return_inverse,
+             "return_counts": return_counts}
     k = rows.shape[1]
     base = int(rows.max(initial=-1)) + 1
     if base ** k >= 2 ** 62:
-        out = np.unique(rows, axis=0, return_index=return_index,
-                        return_inverse=return_inverse, return_counts=return_counts)
-    else:
-        key = rows[:, 0].copy()
-        for c in range(1, k):
-            key = key * base + rows[:, c]
-        out = np.unique(key, return_index=return_index, return_inverse=return_inverse,
-                        return_counts=return_counts) \
-            if return_index or return_inverse or return_counts else unique_values(key)
-        flat = out[0] if isinstance(out, tuple) else out
-        decoded = np.empty((len(flat), k), np.int64)
-        for c in range(k - 1, -1, -1):
-            flat, decoded[:, c] = np.divmod(flat, base)
-        out = (decoded, *out[1:]) if isinstance(out, tuple) else decoded
-    if not isinstance(out, tuple):
-        return out
-    return tuple(a.ravel() if i and a.ndim > 1 else a for i, a in enumerate(out))
+        out = np.unique(rows, axis=0, **flags)
+        return tuple(a.ravel() if i else a for i, a in enumerate(out)) \
+            if isinstance(out, tuple) else out
+    place = base ** np.arange(k - 1, -1, -1, dtype=np.int64)
+    if not any(flags.values()):
+        return unique_values(rows @ place)[:, None] // place % base
+    key, *rest = np.unique(rows @ place, **flags)
+    return (key[:, None] // place % base, *rest)
 
 
 def _check_file(path: Path, where: str) -> None:
