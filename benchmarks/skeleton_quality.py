@@ -63,8 +63,10 @@ def closed_meshes(max_vertices: int):
 
 
 def figures():
+    """The standard figures, and holed plates (plates contract to sheets, not to curves)."""
+    plates = [jaxskel.shapes.holed_plate(h) for h in (1, 3, 5)]
     return [(f"shapes.{f.name}", f.vertices, f.faces, f.genus, f.limbs)
-            for f in jaxskel.shapes.figures()]
+            for f in jaxskel.shapes.figures() + plates]
 
 
 def run_jaxskel(vertices, faces, params=None):

@@ -62,6 +62,9 @@ WH_CAP = 1e4
 TWIG_RELATIVE = 1.6
 #: Nodes closer than this fraction of their radius are merged.
 MERGE_RELATIVE = 0.25
+#: Solid-aware surgery (simplify.collapse): a sample of a loop's spanning triangle is evidence of
+#: a hole only if it lies outside the solid by this many mean edge lengths along every axis.
+HOLE_CLEARANCE = 0.25
 #: Containment (curve.contain): mesh vertices tried per outside point, and rounds of edge
 #: splitting. Eight candidates almost always include one whose inward chord is a full
 #: cross-section; four rounds let a chord bend around a corner at up to 16 new nodes.

@@ -13,6 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from . import constants as C
+from .bvh import FaceTree
 from .contraction import REASONS, ContractionParams, contract
 from .curve import (
     centre_in_sections,
@@ -76,6 +77,37 @@ def _sheet_split(graph: MeshGraph, contracted: np.ndarray):
     if not interior.any() or sheet_face.all():
         interior[:], sheet_face[:] = False, False
     return interior, sheet_face
+
+
+def _inside_or_near(graph: MeshGraph):
+    """Inside test of a closed graph's solid for the surgery, on (P, 3) normalised points: a
+    point counts as outside only if it and its six neighbours ``±HOLE_CLEARANCE`` mean edge
+    lengths away along the axes are all outside.
+
+    The surgery's samples are built from vertex positions (an edge midpoint, the centroids of
+    patches of a flat face), so many lie exactly on the surface, where the winding number's
+    threshold answers by rounding and would differ between a model and its rigid motion. With
+    the clearance they count as inside, as they should: a hole is evidence only some distance
+    out.
+    """
+    # The tree is built in the model's principal frame, so a model and its rigid motion get
+    # the same tree and the same far-field approximations of the winding number.
+    axes, f = graph.axes, graph.faces
+    v = graph.positions @ axes
+    tree = FaceTree(v, f)
+    edge = np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=2).mean()
+    offsets = np.concatenate([np.eye(3), -np.eye(3)]) * (C.HOLE_CLEARANCE * edge)
+
+    def inside(points: np.ndarray) -> np.ndarray:
+        points = np.asarray(points, dtype=np.float64) @ axes
+        ok = tree.inside(points)
+        out = np.flatnonzero(~ok)
+        if out.size:
+            probe = (points[out, None, :] + offsets[None]).reshape(-1, 3)
+            ok[out] = tree.inside(probe).reshape(-1, 6).any(axis=1)
+        return ok
+
+    return inside
 
 
 def _cross_spread(contracted: np.ndarray, node_of: np.ndarray, k: int) -> np.ndarray:
@@ -195,8 +227,13 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray, *, sdf=N
         interior, sheet_face = _sheet_split(graph, contracted)
     else:
         interior, sheet_face = np.zeros(graph.n, bool), np.zeros(len(f), bool)
-    col = collapse(contracted, f[~sheet_face])
-    info = {"collapse_rounds": int(col.rounds), "nodes_collapsed": len(col.nodes)}
+    solid = {}
+    if graph.report.get("closed"):
+        # A closed mesh bounds a solid: only loops that bound a disc inside it may die.
+        solid = dict(original=graph.positions, inside=_inside_or_near(graph))
+    col = collapse(contracted, f[~sheet_face], **solid)
+    info = {"collapse_rounds": int(col.rounds), "nodes_collapsed": len(col.nodes),
+            "collapse_forced": int(col.forced)}
     if interior.any():
         # Curve nodes whose vertices contracted onto the sheet (its rim, where the two sides of
         # the wall meet) join it; left to the surgery, the rim's open strip of faces would

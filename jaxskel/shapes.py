@@ -39,6 +39,7 @@ __all__ = [
     "figures",
     "hand",
     "handle_figure",
+    "holed_plate",
     "implicit_mesh",
     "pretzel",
     "quadruped",
@@ -1512,6 +1513,57 @@ def s_shape(
     return _extruded_sheet(
         "s_shape", [upper, lower], half_thickness, length, resolution, relax_steps
     )
+
+
+def holed_plate(
+    holes: int = 3, resolution: int = 40, relax_steps: int = FIGURE_RELAX_STEPS
+) -> Figure:
+    """A thick rounded plate pierced by a row of round holes: genus ``holes``, no limbs.
+
+    The plate spans ``|x| <= 1``, ``|y| <= 0.48``, ``|z| <= 0.2`` with edges rounded to 0.15;
+    the holes, radius 0.15, run along z through the centres of ``holes`` equal cells of the
+    x-extent, and their rims are rounded with a smooth subtraction. A plate contracts to a
+    shrunken sheet rather than to curves, and the holes' loops must survive the surgery: the
+    skeleton's cycle rank is ``holes`` (the genus).
+
+    Parameters
+    ----------
+    holes : int, optional
+        Number of holes, 1 to 5.
+    resolution : int, optional
+        Grid cells along the longest side (x).
+    relax_steps : int, optional
+        See `implicit_mesh`.
+
+    Returns
+    -------
+    Figure
+        ``limbs=0``, ``genus=holes``; no tubular axes (``axes=()``) and no sheet.
+
+    Examples
+    --------
+    >>> holed_plate(2, resolution=30).genus
+    2
+    """
+    _check_resolution("holed_plate", resolution)
+    if int(holes) != holes or not 1 <= holes <= 5:
+        raise InputError(f"holed_plate: holes must be an integer from 1 to 5, got {holes}.")
+    half = np.array([1.0, 0.48, 0.2])
+    rounding, radius = 0.15, 0.15
+    cell = 2.0 * half[0] / holes
+    centres = -half[0] + cell * (np.arange(holes) + 0.5)
+
+    def sdf(p: np.ndarray) -> np.ndarray:
+        q = np.abs(p) - (half - rounding)
+        box = (np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+               - rounding)
+        bore = np.min([np.hypot(p[:, 0] - c, p[:, 1]) - radius for c in centres], axis=0)
+        return -smooth_union(-box, bore, 0.04)
+
+    margin = 2.5 * 2.0 * half[0] / resolution
+    vertices, faces = implicit_mesh(sdf, -half - margin, half + margin, resolution, relax_steps)
+    return Figure(name=f"holed_plate{holes}", vertices=vertices, faces=faces, limbs=0,
+                  genus=int(holes), axes=(), axis_radii=())
 
 
 def figures() -> list[Figure]:

@@ -33,22 +33,26 @@ loops around a handle stay. The shape cost of a collapse depends only on its own
 so taking non-interacting collapses together does not change it; only the sampling term sees
 neighbours move.
 
-Contraction-aware link condition. The cost alone cannot tell the cross-section of a contracted
-tube from a hole in a contracted *sheet* (a thick plate contracts to a flat sheet, not to
-curves): both end as short non-face 3-cycles. Given the positions before contraction
-(``collapse(..., original=...)``), a collapse may kill a non-face 3-cycle only when the cycle was
-shrunk by the contraction, i.e. its perimeter in contracted positions is below ``LOOP_RATIO``
-times its perimeter in original positions (each surviving vertex keeps its own positions). The
-meridians of a contracted tube have a ratio about the contraction factor; a hole in a sheet keeps
-a ratio near 1, so its loop survives. A forbidden collapse is not proposed; the vertex proposes
-its cheapest allowed one, or none. Should a round have no allowed collapse while triangles are
-left (every edge kills some large loop), that round raises the threshold to the smallest worst
-ratio among the edges, so every round collapses something and collapsing always ends with no
+Solid-aware link condition. The cost alone cannot tell the cross-section of a contracted
+tube from a hole in a contracted *plate* (a thick plate contracts to a shrunken sheet, not to
+curves): both end as short non-face 3-cycles. What tells them apart is the solid the surface
+bounds: a tube's meridian bounds a disc inside it, a loop around a hole does not, and the curve
+skeleton should keep exactly the loops that bound no disc inside the solid (it is to have the
+solid's first Betti number, the genus). Given the positions before contraction and an inside
+test of the solid (``collapse(..., original=..., inside=...)``), each 3-cycle (i, j, k) that is
+not a face is tested on the flat triangle spanned by the original centroids of the vertices
+collapsed into i, j and k: its centroid and its three edge midpoints. The fraction of those
+samples outside the solid is the cycle's *hole score*, and a collapse may kill the cycle only if
+the score is 0. A forbidden collapse is not proposed; the vertex proposes its cheapest allowed
+one, or none. Should a round have no allowed collapse while triangles are left (every edge kills
+a loop that looks like a hole), that round makes the single cheapest collapse among the edges of
+the smallest worst score, so every round collapses something and collapsing always ends with no
 triangle; the loops such a round kills are lost.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,11 +69,9 @@ ZERO_EDGE_RELATIVE = 1e-12
 #: proposals that are cheaper than every undecided proposal sharing a vertex with them; on the
 #: test meshes the set stops growing after 3-4 passes.
 MAX_PASSES = 8
-#: Contraction-aware link condition: a collapse may kill a non-face 3-cycle only if the cycle's
-#: contracted perimeter is at most this fraction of its original perimeter. Contracted tube
-#: meridians measure about the contraction factor (0.01-0.1 after Au's iterations), holes in a
-#: contracted sheet close to 1; 0.25 sits between with a margin either side.
-LOOP_RATIO = 0.25
+#: Solid-aware link condition: barycentric coordinates of the samples of a non-face 3-cycle's
+#: spanning triangle (centroid and edge midpoints) that the inside test sees.
+LOOP_SAMPLES = np.array([[1 / 3, 1 / 3, 1 / 3], [0.5, 0.5, 0], [0, 0.5, 0.5], [0.5, 0, 0.5]])
 
 _NONE = np.iinfo(np.int64).max
 # Keys pack up to four indices below 2⁶³ (pairs of collapses times 16 in _select).
@@ -93,12 +95,16 @@ class Collapse:
         sorted lexicographically.
     rounds : int
         Number of collapse rounds performed.
+    forced : int
+        Rounds in which every remaining collapse killed a loop that the inside test saw as a
+        hole, so that one such loop was lost (0 without an inside test).
     """
 
     node_of_vertex: np.ndarray
     nodes: np.ndarray
     edges: np.ndarray
     rounds: int
+    forced: int = 0
 
 
 def collapse(
@@ -108,6 +114,7 @@ def collapse(
     shape_weight: float = 1.0,
     sampling_weight: float = 0.1,
     original: np.ndarray | None = None,
+    inside: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Collapse:
     """Collapse a contracted triangle mesh into a curve skeleton (Au et al. 2008 §4.1).
 
@@ -145,11 +152,15 @@ def collapse(
     sampling_weight : float, optional
         ``w_b``, weight of the sampling cost (Au et al.: 0.1).
     original : (n, 3) float, optional
-        Vertex positions before contraction, same indexing and units as ``contracted``. When
-        given, a collapse may kill a 3-cycle that is not a face only if the contraction shrank
-        that cycle's perimeter below ``LOOP_RATIO`` times its original perimeter (see the module
-        docstring): the holes of a mesh that contracted to a sheet survive as skeleton loops.
-        Without it, which 3-cycles die is left to the cost (Au et al.).
+        Vertex positions before contraction, same indexing as ``contracted``, in any unit that
+        ``inside`` takes. Given together with ``inside``.
+    inside : callable, optional
+        ``inside(points (P, 3)) -> (P,) bool``: whether points, in the units of ``original``, lie
+        inside the solid the mesh bounded before contraction. With it, a collapse may kill a
+        3-cycle that is not a face only if the triangle spanned by the original centroids of its
+        three nodes lies inside the solid (see the module docstring): the holes of a plate that
+        contracted to a sheet survive as skeleton loops, the meridians of tubes do not. Without
+        it, which 3-cycles die is left to the cost (Au et al.).
 
     Returns
     -------
@@ -174,6 +185,9 @@ def collapse(
     (array([[0, 1]]), array([0., 3.]), array([0, 1, 1, 1]))
     """
     pos, tri = _validate(contracted, faces, shape_weight, sampling_weight)
+    if (original is None) != (inside is None):
+        raise InputError("collapse(original=..., inside=...): pass both or neither; the inside "
+                         "test sees the original positions.")
     if original is not None:
         original = np.asarray(original, dtype=np.float64)
         if original.shape != pos.shape or not np.all(np.isfinite(original)):
@@ -181,7 +195,8 @@ def collapse(
                 f"collapse(original=...) must be finite with the shape of contracted {pos.shape}, "
                 f"got {original.shape}; pass the positions before contraction, same indexing."
             )
-    surgery = _Surgery(pos, tri, (float(shape_weight), float(sampling_weight)), original)
+    surgery = _Surgery(pos, tri, (float(shape_weight), float(sampling_weight)), original,
+                       inside)
     while surgery.faces.shape[1]:
         surgery.step()
     return surgery.result()
@@ -270,8 +285,9 @@ class _Surgery:
     ``a·m + b`` (a < b) of their edges; ``pure`` the sorted keys of the edges in no triangle;
     ``xyz`` (3, m) positions in units of the input's mean edge length; ``quadric`` (10, m);
     ``ids`` (m,) the input index of each working vertex; ``parent`` (n,) the input vertex each
-    input vertex was merged into (itself if none); ``original`` (n, 3) the positions before
-    contraction, or None.
+    input vertex was merged into (itself if none); ``inside`` the solid's inside test, or None,
+    and then ``centre`` (3, m) the sums of the original positions of the input vertices merged
+    into each working vertex and ``count`` (m,) their number.
     """
 
     def __init__(
@@ -280,10 +296,15 @@ class _Surgery:
         tri: np.ndarray,
         weights: tuple[float, float],
         original: np.ndarray | None = None,
+        inside: Callable[[np.ndarray], np.ndarray] | None = None,
     ):
         n = pos.shape[0]
         self.pos, self.weights, self.rounds, self.m = pos, weights, 0, n
-        self.original = original
+        self.forced = 0
+        self.inside = inside
+        if inside is not None:
+            self.centre = np.ascontiguousarray(original.T)
+            self.count = np.ones(n)
         self.ids = np.arange(n, dtype=np.int64)
         self.parent = np.arange(n, dtype=np.int64)
         # Faces are kept as three sorted index rows (lo, mid, hi) so that row operations are
@@ -312,13 +333,14 @@ class _Surgery:
     def step(self) -> tuple[np.ndarray, np.ndarray]:
         """Run one round; return its collapses (sources, targets) in the old working indices."""
         self.rounds += 1
-        ratio = None
-        if self.original is not None:
-            at = (self.pos[self.ids], self.original[self.ids])
-            ratio = _loop_ratio(*at, self.faces, self.face_keys, self.pure, self.m)
-        src, dst = _select(
-            self.xyz, self.quadric, self.face_keys, self.pure, self.m, self.weights, ratio
+        score = None
+        if self.inside is not None:
+            score = _hole_score(self.centre / self.count, self.inside, self.faces,
+                                self.face_keys, self.pure, self.m)
+        src, dst, forced = _select(
+            self.xyz, self.quadric, self.face_keys, self.pure, self.m, self.weights, score
         )
+        self.forced += forced
         self.parent[self.ids[src]] = self.ids[dst]
         _merge_quadrics(self.quadric, src, dst, self.xyz[:, dst] - self.xyz[:, src])
         self.faces, self.face_keys, self.pure, self.m = _apply(
@@ -329,6 +351,12 @@ class _Surgery:
         self.ids = self.ids[keep]
         self.xyz = np.compress(keep, self.xyz, axis=1)
         self.quadric = np.compress(keep, self.quadric, axis=1)
+        if self.inside is not None:
+            # A round's collapses share no vertex, so each target takes one source.
+            self.centre[:, dst] += self.centre[:, src]
+            self.count[dst] += self.count[src]
+            self.centre = np.compress(keep, self.centre, axis=1)
+            self.count = self.count[keep]
         return src, dst
 
     def result(self) -> Collapse:
@@ -347,6 +375,7 @@ class _Surgery:
             nodes=self.pos[self.ids],
             edges=self.edges()[self.face_keys.shape[0] :],
             rounds=self.rounds,
+            forced=self.forced,
         )
 
 
@@ -534,20 +563,13 @@ def _three_cycles(keys: np.ndarray, m: int) -> np.ndarray:
     return np.stack([u[first[hit]], p[hit], q[hit]])
 
 
-def _perimeter(x: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Perimeters of the (3, T) vertex triples c at the (m, 3) positions x."""
-    a, b, d = x[c[0]], x[c[1]], x[c[2]]
-    side = [np.linalg.norm(p - q, axis=1) for p, q in ((a, b), (b, d), (d, a))]
-    return side[0] + side[1] + side[2]
-
-
-def _loop_ratio(pos, original, faces, fkeys, pure, m):
-    """Worst loop killed by collapsing each face edge: (len(fkeys),) float64.
+def _hole_score(centre, inside, faces, fkeys, pure, m):
+    """Worst loop killed by collapsing each face edge: (len(fkeys),) float64 in [0, 1].
 
     Collapsing the edge (i, j), either way, kills every 3-cycle (i, j, k) that is not a face.
-    The value is the largest ratio, contracted over original perimeter, of those cycles (0 if
-    there is none); ``pos`` and ``original`` are (m, 3), by working index. An original
-    perimeter of 0 gives 0 for a point and inf otherwise.
+    The value is the largest hole score of those cycles (0 if there is none): the fraction of
+    the ``LOOP_SAMPLES`` of the triangle spanned by the cycle's ``centre`` (3, m) positions, by
+    working index, that ``inside`` finds outside the solid.
     """
     keys = np.sort(np.concatenate([fkeys, pure]))
     c = _sorted_faces(_three_cycles(keys, m))
@@ -555,14 +577,17 @@ def _loop_ratio(pos, original, faces, fkeys, pure, m):
     face = np.sort(np.searchsorted(keys, faces[0] * m + faces[1]) * m + faces[2])
     want = np.searchsorted(keys, c[0] * m + c[1]) * m + c[2]
     c = c[:, np.isin(want, face, assume_unique=True, invert=True)]
-    shrunk, before = _perimeter(pos, c), _perimeter(original, c)
-    ratio = np.divide(shrunk, before, out=np.where(shrunk > 0, np.inf, 0.0), where=before > 0)
     worst = np.zeros(fkeys.size)
-    if fkeys.size and c.size:
-        edge = np.concatenate([c[0] * m + c[1], c[1] * m + c[2], c[0] * m + c[2]])
-        at = np.minimum(np.searchsorted(fkeys, edge), fkeys.size - 1)
-        hit = fkeys[at] == edge
-        np.maximum.at(worst, at[hit], np.tile(ratio, 3)[hit])
+    if not (fkeys.size and c.size):
+        return worst
+    corners = np.take(centre, c, axis=1)  # (3 xyz, 3 corners, T)
+    samples = np.einsum("sc,xct->stx", LOOP_SAMPLES, corners).reshape(-1, 3)
+    outside = ~np.asarray(inside(samples), dtype=bool).reshape(len(LOOP_SAMPLES), -1)
+    score = outside.mean(axis=0)
+    edge = np.concatenate([c[0] * m + c[1], c[1] * m + c[2], c[0] * m + c[2]])
+    at = np.minimum(np.searchsorted(fkeys, edge), fkeys.size - 1)
+    hit = fkeys[at] == edge
+    np.maximum.at(worst, at[hit], np.tile(score, 3)[hit])
     return worst
 
 
@@ -600,8 +625,9 @@ def _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, allowed=None):
     return best
 
 
-def _select(xyz, quadric, fkeys, pure, m, weights, ratio=None):
-    """One round's collapses: (sources, targets) in working indices.
+def _select(xyz, quadric, fkeys, pure, m, weights, score=None):
+    """One round's collapses: (sources, targets) in working indices, and whether the round was
+    forced to kill a loop that looks like a hole.
 
     Every vertex of a triangle proposes its cheapest collapse over the edges of its triangles.
     Proposals that share a vertex conflict; the accepted set is built greedily in order of
@@ -612,18 +638,22 @@ def _select(xyz, quadric, fkeys, pure, m, weights, ratio=None):
     accepted collapses that are the opposite sides of a chordless 4-cycle, the dearer one is
     dropped (see the module docstring for why).
 
-    ``ratio`` (len(fkeys),) float, if given, is the worst loop ratio of each face edge (see
-    :func:`_loop_ratio`); only edges with ``ratio ≤ LOOP_RATIO`` are proposed (the
-    contraction-aware link condition). If that leaves no proposal, the threshold is raised to
-    the smallest ratio present, so that the round still collapses something.
+    ``score`` (len(fkeys),) float, if given, is the worst hole score of each face edge (see
+    :func:`_hole_score`); only edges of score 0 are proposed (the solid-aware link condition).
+    If that leaves no proposal, the round makes the one cheapest collapse among the edges of the
+    smallest score present, so that it still collapses something.
     """
     fa, fb = fkeys // m, fkeys % m
     ea = np.concatenate([fa, pure // m])
     eb = np.concatenate([fb, pure % m])
-    allowed = None if ratio is None else ratio <= LOOP_RATIO
+    allowed = None if score is None else score <= 0.0
     best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, allowed)
-    if ratio is not None and fkeys.size and np.all(best == _NONE):
-        best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, ratio <= ratio.min())
+    forced = bool(score is not None and fkeys.size and np.all(best == _NONE))
+    if forced:
+        # Stuck: every edge would kill a loop that looks like a hole. Lose as few as possible:
+        # only the cheapest collapse among the edges of the smallest score goes ahead.
+        best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, score <= score.min())
+        best = np.where(np.arange(m) == np.argmin(best), best, _NONE)
 
     und = np.flatnonzero(best != _NONE)
     target = best[und] & _LOW32
@@ -671,7 +701,7 @@ def _select(xyz, quadric, fkeys, pure, m, weights, ratio=None):
         keep = np.ones(count, dtype=bool)
         keep[np.where(key[c1] > key[c2], c1, c2)] = False
         src, dst = src[keep], dst[keep]
-    return src, dst
+    return src, dst, forced
 
 
 def _apply(t, pure, src, dst, m):

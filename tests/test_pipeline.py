@@ -121,6 +121,7 @@ def test_progress_goes_to_stderr(capsys):
     ("meshes/tendocat/double-torus.off", 2),
     ("meshes/libigl/fertility.off", 4),
     ("meshes/libigl/decimated-knight.off", 0),
+    ("meshes/libigl/3holes.off", 3),  # a thick plate: contracts to a sheet, not to curves
 ])
 def test_real_closed_meshes_keep_their_topology(rel, genus):
     path = data_file(rel)
@@ -129,6 +130,16 @@ def test_real_closed_meshes_keep_their_topology(rel, genus):
     assert quality.genus(g.faces, g.n) == genus
     assert s.cycle_rank == genus
     assert np.isfinite(s.nodes).all() and len(s.vertex_node) == len(g.input_vertices)
+
+
+def test_a_holed_plate_keeps_its_holes():
+    # The plate contracts to a shrunken, crumpled sheet on which one of the three holes is a
+    # short loop like a tube's meridian; only the inside test of the solid tells them apart
+    # (without it, this plate keeps 2 loops).
+    f = shapes.holed_plate(3, resolution=40)
+    s = jaxskel.skeletonize((f.vertices, f.faces))
+    assert s.cycle_rank == f.genus == 3 and len(s.leaves) == 0
+    assert quality.inside_fraction(f.vertices, f.faces, s.nodes, s.edges) >= 0.995
 
 
 def test_cross_spread_ignores_the_spread_along_the_curve():

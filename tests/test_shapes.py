@@ -445,3 +445,18 @@ def test_scan_samples_the_surface_with_the_noise_asked_for():
     offset = np.linalg.norm(noisy - clean, axis=1) / diag
     # Per axis 0.01 of the diagonal: the 3D offset's RMS is 0.01·√3.
     assert abs(np.sqrt(np.mean(offset ** 2)) - 0.01 * np.sqrt(3)) < 0.002
+
+
+@pytest.mark.parametrize("holes", [1, 3])
+def test_holed_plate_is_a_closed_manifold_of_genus_holes(holes):
+    f = shapes.holed_plate(holes, resolution=30)
+    assert quality.is_closed_manifold(f.faces) and quality.genus(f.faces, len(f.vertices)) == holes
+    assert f.limbs == 0 and f.axes == () and f.name == f"holed_plate{holes}"
+    lo, hi = f.vertices.min(axis=0), f.vertices.max(axis=0)
+    assert np.allclose(hi, [1.0, 0.48, 0.2], atol=0.03) and np.allclose(lo, -hi, atol=0.03)
+
+
+@pytest.mark.parametrize("holes", [0, 6, 2.5])
+def test_holed_plate_rejects_a_bad_hole_count(holes):
+    with pytest.raises(InputError, match="holes"):
+        shapes.holed_plate(holes)

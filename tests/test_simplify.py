@@ -15,6 +15,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay
 
+from jaxskel.bvh import FaceTree
 from jaxskel.errors import InputError
 from jaxskel.simplify import Collapse, _Surgery, _unique_faces, collapse, refine_embedding
 
@@ -374,36 +375,61 @@ def holed_sheet(holes=3, spacing=0.05, seed=0):
     return vertices, faces
 
 
+def plate_inside(holes):
+    """Inside test of the 0.2-thick plate around `holed_sheet(holes)`: its rectangle, less the
+    hole discs."""
+    centres = np.stack(
+        [0.5 + np.arange(holes) * 2.0 / max(holes - 1, 1), 0 * np.arange(holes) + 0.5], 1
+    )
+
+    def inside(p):
+        in_box = (p[:, 0] >= 0) & (p[:, 0] <= 3) & (p[:, 1] >= 0) & (p[:, 1] <= 1)
+        hole = np.linalg.norm(p[:, None, :2] - centres[None], axis=2).min(axis=1) < 0.25
+        return in_box & ~hole & (np.abs(p[:, 2]) < 0.1)
+
+    return inside
+
+
 @pytest.mark.parametrize("holes", [1, 3])
-def test_contraction_aware_collapse_keeps_the_holes_of_a_sheet(holes):
-    # A sheet is what a thick plate contracts to; its holes are loops of the skeleton. Whether
-    # the sheet is taken as uncontracted (ratio 1) or as a plate squashed tenfold in z, the
-    # holes survive and no triangle is left.
+def test_solid_aware_collapse_keeps_the_holes_of_a_plate(holes):
+    # A thick plate contracts to a sheet, shrunk as a whole; its holes are loops of the
+    # skeleton, because no disc inside the plate fills them. Where the contraction also pinched
+    # a hole's rim onto a point, its loop is as short as a tube's meridian and the cost alone
+    # kills it; the inside test keeps it.
     vertices, faces = holed_sheet(holes)
     assert euler_characteristic(vertices.shape[0], faces) == 1 - holes  # the test mesh itself
-    thick = vertices * [1, 1, 0] + [0, 0, 1] * (np.arange(vertices.shape[0]) % 2)[:, None] * 0.01
-    for original in (vertices, vertices * [1.0, 1.0, 10.0], thick * [1, 1, 10]):
-        c = collapse(vertices, faces, original=original)
-        check_valid(c, vertices)
+    centres = np.stack([0.5 + np.arange(holes) * 2.0 / max(holes - 1, 1), np.full(holes, 0.5)], 1)
+    dist = np.linalg.norm(vertices[:, None, :2] - centres[None], axis=2)
+    near, rim = centres[dist.argmin(axis=1)], dist.min(axis=1) < 0.3
+    pinched = vertices.copy()
+    pinched[rim, :2] = near[rim] + 0.02 * (vertices[rim, :2] - near[rim])
+    shrunk = (vertices - [1.5, 0.5, 0]) * [0.3, 0.3, 0.0]
+    for contracted in (vertices, shrunk, pinched):
+        c = collapse(contracted, faces, original=vertices, inside=plate_inside(holes))
+        check_valid(c, contracted)
         s = graph_summary(c)
         assert s["components"] == 1 and s["cycle_rank"] == holes
+    assert graph_summary(collapse(pinched, faces))["cycle_rank"] == 0
 
 
 @pytest.mark.parametrize(
     "mesh", [torus(64, 16), torus(8, 6), torus_chain(3)], ids=["64x16", "8x6", "chain3"]
 )
-def test_contraction_aware_collapse_still_kills_tube_meridians(mesh):
+def test_solid_aware_collapse_still_kills_tube_meridians(mesh):
     orig, con, faces = mesh
     genus = 3 if con.shape[0] > 64 * 16 else 1
-    c = collapse(con, faces, original=orig)
+    c = collapse(con, faces, original=orig, inside=FaceTree(orig, faces).inside)
     check_valid(c, con)
     s = graph_summary(c)
     assert s["components"] == 1 and s["cycle_rank"] == genus
 
 
-def test_contraction_aware_collapse_rejects_bad_original():
+def test_solid_aware_collapse_rejects_bad_arguments():
+    tri = np.array([[0, 1, 2]])
     with pytest.raises(InputError, match="original"):
-        collapse(np.zeros((3, 3)), np.array([[0, 1, 2]]), original=np.zeros((2, 3)))
+        collapse(np.zeros((3, 3)), tri, original=np.zeros((2, 3)), inside=lambda p: p[:, 0] > 0)
+    with pytest.raises(InputError, match="both or neither"):
+        collapse(np.zeros((3, 3)), tri, original=np.zeros((3, 3)))
 
 
 def test_tee_gives_a_tree_with_a_junction():
