@@ -65,6 +65,9 @@ MERGE_RELATIVE = 0.25
 #: Solid-aware surgery (simplify.collapse): a sample of a loop's spanning triangle is evidence of
 #: a hole only if it lies outside the solid by this many mean edge lengths along every axis.
 HOLE_CLEARANCE = 0.25
+#: A cloud's triangulation D is trusted as a solid for centring and containment when this fraction
+#: of its points pass the inward/outward check of pipeline._solid_tree.
+CLOUD_SOLID_AGREEMENT = 0.95
 #: Containment (curve.contain): mesh vertices tried per outside point, and rounds of edge
 #: splitting. Eight candidates almost always include one whose inward chord is a full
 #: cross-section; four rounds let a chord bend around a corner at up to 16 new nodes.

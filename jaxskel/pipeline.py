@@ -79,6 +79,34 @@ def _sheet_split(graph: MeshGraph, contracted: np.ndarray):
     return interior, sheet_face
 
 
+def _mean_edge(graph: MeshGraph) -> float:
+    """Mean edge length of the graph's triangles, in the normalised frame."""
+    v, f = graph.positions, graph.faces
+    return float(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=2).mean())
+
+
+def _solid_tree(graph: MeshGraph, info: dict):
+    """The face tree whose inside test the centring and containment trust, or None.
+
+    A closed mesh bounds its solid. A cloud's global triangulation D is oriented by the cloud's
+    normals, so its winding number has an inside too, but only where D closes around the
+    shape: the test is trusted when, for at least ``CLOUD_SOLID_AGREEMENT`` of the points, half
+    a mean edge inwards along the normal is inside and half an edge outwards is outside
+    (clean scans of the generated figures: 1.000; 1% noise: 0.68-0.84; CGAL's oni 0.84, the
+    laser-scanned tree branch 0.64). Departure from the seed, which has no containment step.
+    """
+    if graph.report.get("closed"):
+        return graph.face_tree()
+    if not graph.report.get("cloud") or len(graph.faces) == 0:
+        return None
+    tree = graph.face_tree()
+    step = 0.5 * _mean_edge(graph) * graph.scale
+    v, inward = graph.vertices, graph.inward_normals()
+    agree = float(np.mean(tree.inside(v + step * inward) & ~tree.inside(v - step * inward)))
+    info["cloud_solid_agreement"] = agree
+    return tree if agree >= C.CLOUD_SOLID_AGREEMENT else None
+
+
 def _inside_or_near(graph: MeshGraph):
     """Inside test of a closed graph's solid for the surgery, on (P, 3) normalised points: a
     point counts as outside only if it and its six neighbours ``±HOLE_CLEARANCE`` mean edge
@@ -95,8 +123,7 @@ def _inside_or_near(graph: MeshGraph):
     axes, f = graph.axes, graph.faces
     v = graph.positions @ axes
     tree = FaceTree(v, f)
-    edge = np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=2).mean()
-    offsets = np.concatenate([np.eye(3), -np.eye(3)]) * (C.HOLE_CLEARANCE * edge)
+    offsets = np.concatenate([np.eye(3), -np.eye(3)]) * (C.HOLE_CLEARANCE * _mean_edge(graph))
 
     def inside(points: np.ndarray) -> np.ndarray:
         points = np.asarray(points, dtype=np.float64) @ axes
@@ -177,8 +204,8 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
     area = np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=graph.n)
     centred = recentre(skel, points, weights=area[graph.vertex_of_input[~excluded]],
                        smoothing=0.5)
-    if graph.report.get("closed"):
-        tree = graph.face_tree()
+    tree = _solid_tree(graph, info)
+    if tree is not None:
         # Keep a centred node only where it stays inside the model.
         ok = tree.inside(centred.nodes)
         moved = ok | ~tree.inside(skel.nodes)

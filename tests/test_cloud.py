@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 import jaxskel
-from jaxskel import InputError, shapes
+from jaxskel import InputError, quality, shapes
 from jaxskel.cloud import cloud_graph, default_k, estimate_normals, local_rings, mesh_cloud
 
 
@@ -199,6 +199,20 @@ def test_outliers_are_mapped_and_do_not_break_the_skeleton(capsule_points):
     assert np.median(off_axis) < 0.02 and off_axis.max() < 0.12
     alone = jaxskel.skeletonize(capsule_points)
     assert np.allclose(skel.nodes, alone.nodes)
+
+
+def test_a_clean_scan_is_centred_in_its_own_solid_and_a_noisy_one_is_not_trusted():
+    # A clean scan's triangulation D closes around the shape, so its winding number is an
+    # inside test the centring and containment use; a noisy scan's D does not pass the check.
+    fig = shapes.y_shape(resolution=30)
+    clean = jaxskel.skeletonize(fig.scan(3000))
+    assert clean.diagnostics["cloud_solid_agreement"] >= 0.95
+    assert clean.diagnostics["section_centred_nodes"] > 0
+    row = quality.summarize(fig.vertices, fig.faces, clean.nodes, clean.edges)
+    assert row["median_centredness"] < 0.015 and row["inside"] >= 0.995  # 0.027 without
+    noisy = jaxskel.skeletonize(fig.scan(3000, noise=0.01))
+    assert noisy.diagnostics["cloud_solid_agreement"] < 0.95
+    assert "section_centred_nodes" not in noisy.diagnostics
 
 
 def test_noisy_cloud_is_finite_with_the_right_leaves():
