@@ -92,7 +92,7 @@ def _solid_tree(graph: MeshGraph, info: dict):
     normals, so its winding number has an inside too, but only where D closes around the
     shape: the test is trusted when, for at least ``CLOUD_SOLID_AGREEMENT`` of the points, half
     a mean edge inwards along the normal is inside and half an edge outwards is outside
-    (clean scans of the generated figures: 1.000; 1% noise: 0.68-0.84; CGAL's oni 0.84, the
+    (clean scans of the generated figures: 1.000; 1% noise: 0.68-0.86; CGAL's oni 0.84, the
     laser-scanned tree branch 0.64). Departure from the seed, which has no containment step.
     """
     if graph.report.get("closed"):
