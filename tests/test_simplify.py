@@ -351,6 +351,11 @@ def test_torus_chain_has_cycle_rank_equal_to_genus(genus):
     assert s["junctions"] >= 2 * (genus - 1)  # where the connecting tubes meet the loops
 
 
+def hole_centres(holes):
+    """(holes, 2) centres of the holes of `holed_sheet`: evenly along y = 0.5, x from 0.5 to 2.5."""
+    return np.stack([0.5 + np.arange(holes) * 2.0 / max(holes - 1, 1), np.full(holes, 0.5)], 1)
+
+
 def holed_sheet(holes=3, spacing=0.05, seed=0):
     """Flat triangulated plate [0, 3] × [0, 1] with `holes` round holes of radius 0.25.
 
@@ -358,9 +363,7 @@ def holed_sheet(holes=3, spacing=0.05, seed=0):
     cycle rank is `holes`.
     """
     rng = np.random.default_rng(seed)
-    centres = np.stack(
-        [0.5 + np.arange(holes) * 2.0 / max(holes - 1, 1), 0 * np.arange(holes) + 0.5], 1
-    )
+    centres = hole_centres(holes)
     x, y = np.meshgrid(np.arange(0, 3 + 1e-9, spacing), np.arange(0, 1 + 1e-9, spacing))
     grid = np.stack([x.ravel(), y.ravel()], 1)
     grid[:, 0] += 0.2 * spacing * rng.standard_normal(grid.shape[0]) * (grid[:, 0] % 3 > 0)
@@ -378,9 +381,7 @@ def holed_sheet(holes=3, spacing=0.05, seed=0):
 def plate_inside(holes):
     """Inside test of the 0.2-thick plate around `holed_sheet(holes)`: its rectangle, less the
     hole discs."""
-    centres = np.stack(
-        [0.5 + np.arange(holes) * 2.0 / max(holes - 1, 1), 0 * np.arange(holes) + 0.5], 1
-    )
+    centres = hole_centres(holes)
 
     def inside(p):
         in_box = (p[:, 0] >= 0) & (p[:, 0] <= 3) & (p[:, 1] >= 0) & (p[:, 1] <= 1)
@@ -398,7 +399,7 @@ def test_solid_aware_collapse_keeps_the_holes_of_a_plate(holes):
     # kills it; the inside test keeps it.
     vertices, faces = holed_sheet(holes)
     assert euler_characteristic(vertices.shape[0], faces) == 1 - holes  # the test mesh itself
-    centres = np.stack([0.5 + np.arange(holes) * 2.0 / max(holes - 1, 1), np.full(holes, 0.5)], 1)
+    centres = hole_centres(holes)
     dist = np.linalg.norm(vertices[:, None, :2] - centres[None], axis=2)
     near, rim = centres[dist.argmin(axis=1)], dist.min(axis=1) < 0.3
     pinched = vertices.copy()
