@@ -116,3 +116,6 @@ GROUP_SPREAD = 0.25
 #: Reliable mapping (visibility.py): nearest skeleton nodes tried for a vertex that does not see
 #: its own node.
 VISIBLE_CANDIDATES = 8
+
+#: Slots gathered per trip of :func:`jaxskel.laplacian.gather_sum`'s loop.
+GATHER_CHUNK = 4

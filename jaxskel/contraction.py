@@ -35,7 +35,9 @@ REASONS = ("running", "volume", "area", "max_iterations", "unstable", "stalled")
 PRECONDITIONERS = ("auto", "multigrid", "jacobi")
 #: ``preconditioner="auto"`` takes multigrid from this many graph vertices on, Jacobi below: on
 #: small meshes the cycle's many small kernels cost more than the inner CG steps they replace.
-MULTIGRID_MIN_VERTICES = 5000
+#: (Closed meshes of 3k-5k vertices, warm contraction: multigrid 20.0 s in all against 23.1 s,
+#: faster on 9 of 13; 3.6× slower on the anisotropic ``trimesh/torus.STL``.)
+MULTIGRID_MIN_VERTICES = 3000
 
 
 def _static(default, **kw):

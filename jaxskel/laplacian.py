@@ -119,9 +119,59 @@ def one_ring_areas(x: jax.Array, nb: Neighbourhoods) -> jax.Array:
     return 0.5 * jnp.sum(jnp.where(nb.opposite_mask, area, 0.0), axis=(1, 2))
 
 
+def gather_sum(table: jax.Array, index: jax.Array, x: jax.Array,
+               materialise: bool = True) -> jax.Array:
+    """``Σ_r table[:, r] · x[index[:, r]]``, one gather per slot fused with its multiply-add.
+
+    On XLA's CPU backend this is 2-3× faster than one (n, R, d) gather contracted by
+    ``einsum``, which materialises the gathered block and runs a batched product of tiny
+    matrices (n = 8192, R = 12, d = 3: 0.19 against 0.61 ms).
+
+    Parameters
+    ----------
+    table : (n, R) float
+        Slot weights (zero on unused slots).
+    index : (n, R) int
+        Row of ``x`` each slot reads.
+    x : (m, d) float
+    materialise : bool
+        Read ``x`` from memory: the slots run in a loop over chunks of ``GATHER_CHUNK`` (at
+        least two trips, so that XLA keeps the loop). Unrolled (``False``), XLA fuses the
+        computation that produced ``x`` into each of the R gathers and runs it R times over,
+        which made two chained multigrid products 10× slower than one. ``False`` is for an
+        ``x`` that is already in memory or cheap to recompute (a CG iterate), where the
+        unrolled form saves the loop.
+
+    Returns
+    -------
+    (n, d) float
+    """
+    table, index, x = jnp.asarray(table), jnp.asarray(index), jnp.asarray(x)
+    n, R = table.shape
+    if not materialise:
+        acc = table[:, 0, None] * x[index[:, 0]]
+        for r in range(1, R):
+            acc = acc + table[:, r, None] * x[index[:, r]]
+        return acc
+    chunk = min(C.GATHER_CHUNK, max(1, (R + 1) // 2))
+    trips = max(2, -(-R // chunk))
+    pad = trips * chunk - R
+    t = jnp.pad(table, ((0, 0), (0, pad))).T.reshape(trips, chunk, n)
+    i = jnp.pad(index, ((0, 0), (0, pad))).T.reshape(trips, chunk, n)
+
+    def body(c, acc):
+        tc, ic = t[c], i[c]
+        for s in range(chunk):
+            acc = acc + tc[s][:, None] * x[ic[s]]
+        return acc
+
+    return jax.lax.fori_loop(0, trips, body,
+                             jnp.zeros((n,) + x.shape[1:], jnp.result_type(table, x)))
+
+
 def apply(w: jax.Array, nb: Neighbourhoods, x: jax.Array) -> jax.Array:
     """``L x`` for ``x`` of shape (n, d): gathers only."""
-    return jnp.einsum("nr,nrd->nd", w, x[nb.ring]) - jnp.sum(w, axis=1)[:, None] * x
+    return gather_sum(w, nb.ring, x, materialise=False) - jnp.sum(w, axis=1)[:, None] * x
 
 
 def apply_transpose(w: jax.Array, nb: Neighbourhoods, y: jax.Array) -> jax.Array:

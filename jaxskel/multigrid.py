@@ -61,6 +61,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import InputError
+from .laplacian import gather_sum
 from .solve import SolveInfo, spd_solve
 
 #: Matching sweeps per pairwise round: each sweep matches every edge that is the heaviest free
@@ -512,8 +513,7 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
 def level_matvec(levels: Levels, lvl: int, x: jax.Array) -> jax.Array:
     """``A_l x`` for ``x`` (n_l, d) (gathers only)."""
     h = levels.hierarchy
-    return levels.diag[lvl][:, None] * x - jnp.einsum("nr,nrd->nd", levels.table[lvl],
-                                                      x[h.nbr[lvl]])
+    return levels.diag[lvl][:, None] * x - gather_sum(levels.table[lvl], h.nbr[lvl], x)
 
 
 def _chebyshev(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float,
@@ -636,9 +636,14 @@ def apply_inverse(levels: Levels, r: jax.Array, cycles: int = 1, **cycle) -> jax
                          f"needs alpha <= 1 (got {alpha}); use an even gamma or one cycle.")
     vec = r.ndim == 1
     r2 = r[:, None] if vec else r
-    z = vcycle(levels, r2, **cycle)
-    for _ in range(cycles - 1):
-        z = z + vcycle(levels, r2 - level_matvec(levels, 0, z), **cycle)
+    if cycles == 1:
+        z = vcycle(levels, r2, **cycle)
+    else:
+        # As a loop from zero: one copy of the cycle to compile (the first product, with
+        # z = 0, is wasted).
+        z = jax.lax.fori_loop(
+            0, cycles, lambda _, z: z + vcycle(levels, r2 - level_matvec(levels, 0, z), **cycle),
+            jnp.zeros_like(r2))
     return z[:, 0] if vec else z
 
 

@@ -110,3 +110,25 @@ def test_padding_rows_are_inert(sphere):
         jnp.asarray(g.positions), nb), atol=1e-12)
     assert float(jnp.abs(w[g.n:]).max()) == 0.0
     assert float(jnp.abs(lap.apply(w, nbp, x)[g.n:]).max()) == 0.0
+
+
+@pytest.mark.parametrize("slots", [1, 3, 8, 11])
+@pytest.mark.parametrize("materialise", [True, False])
+def test_gather_sum_matches_dense_product_and_chains(slots, materialise, rng):
+    m, n = 50, 40
+    table = rng.normal(size=(n, slots))
+    index = rng.integers(0, m, size=(n, slots)).astype(np.int32)
+    x = rng.normal(size=(m, 3))
+    dense = np.zeros((n, m))
+    np.add.at(dense, (np.repeat(np.arange(n), slots), index.ravel()), table.ravel())
+    got = jax.jit(lambda t, i, v: lap.gather_sum(t, i, v, materialise))(table, index, x)
+    np.testing.assert_allclose(got, dense @ x, atol=1e-12)
+    # Chained inside one computation (where XLA would fuse the first into the second).
+    sq = index[:, :] % n
+    chain = jax.jit(lambda v: lap.gather_sum(table, sq, 2.0 * lap.gather_sum(
+        table, index, v, materialise), materialise))(x)
+    dense_sq = np.zeros((n, n))
+    np.add.at(dense_sq, (np.repeat(np.arange(n), slots), sq.ravel()), table.ravel())
+    np.testing.assert_allclose(chain, dense_sq @ (2.0 * dense @ x), atol=1e-12)
+    # float32 values with float64 weights promote.
+    assert lap.gather_sum(table, index, x.astype(np.float32), materialise).dtype == jnp.float64
