@@ -509,10 +509,20 @@ def _value_and_gradient(sdf: SDF, points: np.ndarray, step: float) -> tuple[np.n
     return value, gradient
 
 
-def _newton(points: np.ndarray, value: np.ndarray, gradient: np.ndarray) -> np.ndarray:
-    """One Newton step of ``points`` (m, 3) towards the zero set along ``gradient`` (m, 3)."""
+def _newton(points: np.ndarray, value: np.ndarray, gradient: np.ndarray,
+            limit: float) -> np.ndarray:
+    """One Newton step of ``points`` (m, 3) towards the zero set along ``gradient`` (m, 3),
+    at most ``limit`` long.
+
+    The limit matters on the sharp crease of an unblended union, where the forward-difference
+    gradient of ``min(d1, d2)`` straddles the kink and can be much shorter than 1: uncapped,
+    the step threw vertices of the crossed cylinders half a model away (spikes 0.85 long on a
+    shape of radius 0.2).
+    """
     g2 = np.maximum(np.sum(gradient * gradient, axis=1), 1e-12)
-    return points - (value / g2)[:, None] * gradient
+    move = (value / g2)[:, None] * gradient
+    length = np.linalg.norm(move, axis=1)
+    return points - move * (np.minimum(length, limit) / np.maximum(length, 1e-300))[:, None]
 
 
 def _relax(vertices: np.ndarray, faces: np.ndarray, sdf: SDF, h: float, steps: int) -> np.ndarray:
@@ -530,7 +540,7 @@ def _relax(vertices: np.ndarray, faces: np.ndarray, sdf: SDF, h: float, steps: i
     points = vertices.copy()
     for _ in range(steps):
         value, gradient = _value_and_gradient(sdf, points, step)
-        points = _newton(points, value, gradient)
+        points = _newton(points, value, gradient, 0.5 * h)
         mean = (
             np.stack(
                 [
@@ -548,7 +558,7 @@ def _relax(vertices: np.ndarray, faces: np.ndarray, sdf: SDF, h: float, steps: i
         move *= (np.minimum(length, 0.5 * h) / np.maximum(length, 1e-300))[:, None]
         points = points + move
     for _ in range(2):
-        points = _newton(points, *_value_and_gradient(sdf, points, step))
+        points = _newton(points, *_value_and_gradient(sdf, points, step), 0.5 * h)
     return points
 
 

@@ -202,6 +202,7 @@ def test_figures_are_smooth_and_well_shaped(all_figures):
         # Relaxation removes the slivers of marching tetrahedra.
         assert mesh.face_angles.min() > np.radians(5), fig.name
         assert 3000 <= len(fig.vertices) <= 8000, fig.name
+        assert _longest_edge_ratio(fig) < 4.0, fig.name
 
 
 def test_axes_inside_at_tube_radius(all_figures):
@@ -277,11 +278,20 @@ def test_demo_figure():
     assert 4000 <= len(fig.vertices) <= 6000
 
 
+def _longest_edge_ratio(f) -> float:
+    edge = np.linalg.norm(f.vertices[f.faces] - f.vertices[np.roll(f.faces, 1, axis=1)], axis=2)
+    return float(edge.max() / np.median(edge))
+
+
 def test_crossed_cylinders_is_the_seed_table_1_model():
     f = shapes.crossed_cylinders()
     assert 3000 < len(f.vertices) < 4500  # the seed's model has 3,660 vertices
     assert quality.is_closed_manifold(f.faces) and quality.genus(f.faces, len(f.vertices)) == 0
     assert f.limbs == 4 and len(f.axes) == 2
+    # The unblended crease does not throw vertices off the surface (it did: spikes 0.85 long,
+    # z down to -0.73 on capsules of radius 0.2).
+    assert np.abs(f.vertices[:, 2]).max() <= 0.2 + 1e-6
+    assert _longest_edge_ratio(f) < 4.0
 
 
 # --- sheet figures ---------------------------------------------------------------------------
@@ -454,6 +464,12 @@ def test_holed_plate_is_a_closed_manifold_of_genus_holes(holes):
     assert f.limbs == 0 and f.axes == () and f.name == f"holed_plate{holes}"
     lo, hi = f.vertices.min(axis=0), f.vertices.max(axis=0)
     assert np.allclose(hi, [1.0, 0.48, 0.2], atol=0.03) and np.allclose(lo, -hi, atol=0.03)
+
+
+def test_the_five_hole_plate_has_no_edge_across_it():
+    # At the default resolution a vertex on a hole's crease used to land on the far side of the
+    # plate: one edge 2.0 long.
+    assert _longest_edge_ratio(shapes.holed_plate(5)) < 4.0
 
 
 @pytest.mark.parametrize("holes", [0, 6, 2.5])
