@@ -432,7 +432,8 @@ def _contract_vmapped(x0, nb: lap.Neighbourhoods, faces, face_mask, closed,
     """
     g = 0 if scans_own_graph else None
     shared = (g, g, g, g)
-    frame, state = jax.vmap(_start, in_axes=(0, g, g, g, None))(x0, nb, faces, face_mask, p)
+    vmap = jax.vmap if x0.shape[0] > 1 or scans_own_graph else _as_batch_of_one
+    frame, state = vmap(_start, in_axes=(0, g, g, g, None))(x0, nb, faces, face_mask, p)
 
     def solve_one(s, f, nb, hierarchy, centres):
         wc = None if centres is None else _centring_weights(s, f, nb, p)
@@ -443,9 +444,8 @@ def _contract_vmapped(x0, nb: lap.Neighbourhoods, faces, face_mask, closed,
                                   jnp.zeros(s.it.shape, s.x.dtype)))
         x_new, info = jax.lax.cond(
             jnp.all(s.done), lambda: skipped,
-            lambda: jax.vmap(solve_one, in_axes=(0, 0, g, g, 0))(s, frame, nb, hierarchy,
-                                                                 centres))
-        return jax.vmap(_advance, in_axes=(0, 0, 0, 0) + shared + (None, 0))(
+            lambda: vmap(solve_one, in_axes=(0, 0, g, g, 0))(s, frame, nb, hierarchy, centres))
+        return vmap(_advance, in_axes=(0, 0, 0, 0) + shared + (None, 0))(
             s, frame, x_new, info, nb, faces, face_mask, closed, p, sdf_scale)
 
     s, hist = jax.lax.scan(body, state, None, length=p.max_iterations)
@@ -455,6 +455,20 @@ def _contract_vmapped(x0, nb: lap.Neighbourhoods, faces, face_mask, closed,
 
 
 _contract_jit = jax.jit(_contract, static_argnames=("scans_own_graph", "chunk"))
+
+
+def _as_batch_of_one(fn, in_axes):
+    """``jax.vmap(fn, in_axes)`` for a batch of one: the mapped arguments lose their leading
+    axis of length 1, the outputs gain it. The same computation as the vmap, but traced without
+    the batching interpreter, which took more than half of the time to trace a single
+    contraction (the part of a first call that no compilation cache can skip)."""
+
+    def mapped(*args):
+        args = [a if axis is None else jax.tree_util.tree_map(lambda x: x[0], a)
+                for a, axis in zip(args, in_axes, strict=True)]
+        return jax.tree_util.tree_map(lambda x: x[None], fn(*args))
+
+    return mapped
 
 
 def sdf_norm(sdf: np.ndarray) -> np.ndarray:
