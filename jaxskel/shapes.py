@@ -520,9 +520,13 @@ def _newton(points: np.ndarray, value: np.ndarray, gradient: np.ndarray,
     shape of radius 0.2).
     """
     g2 = np.maximum(np.sum(gradient * gradient, axis=1), 1e-12)
-    move = (value / g2)[:, None] * gradient
+    return points - _capped((value / g2)[:, None] * gradient, limit)
+
+
+def _capped(move: np.ndarray, limit: float) -> np.ndarray:
+    """Moves (m, 3) shortened to at most ``limit`` each, directions kept."""
     length = np.linalg.norm(move, axis=1)
-    return points - move * (np.minimum(length, limit) / np.maximum(length, 1e-300))[:, None]
+    return move * (np.minimum(length, limit) / np.maximum(length, 1e-300))[:, None]
 
 
 def _relax(vertices: np.ndarray, faces: np.ndarray, sdf: SDF, h: float, steps: int) -> np.ndarray:
@@ -530,8 +534,9 @@ def _relax(vertices: np.ndarray, faces: np.ndarray, sdf: SDF, h: float, steps: i
 
     Each step first pulls every vertex back onto the surface (a Newton step along the sdf
     gradient), then moves it half way to the mean of its neighbours within the tangent plane.
-    Moves are limited to half a grid cell, so a vertex cannot jump across a thin gap onto another
-    part of the shape. Two final Newton steps put the vertices back on the surface.
+    Moves, the Newton steps included, are limited to half a grid cell, so a vertex cannot jump
+    across a thin gap onto another part of the shape. Two final Newton steps put the vertices
+    back on the surface.
     """
     edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     n = len(vertices)
@@ -554,9 +559,7 @@ def _relax(vertices: np.ndarray, faces: np.ndarray, sdf: SDF, h: float, steps: i
         normal = gradient / np.maximum(np.linalg.norm(gradient, axis=1), 1e-12)[:, None]
         move = 0.5 * (mean - points)
         move -= np.sum(move * normal, axis=1)[:, None] * normal
-        length = np.linalg.norm(move, axis=1)
-        move *= (np.minimum(length, 0.5 * h) / np.maximum(length, 1e-300))[:, None]
-        points = points + move
+        points = points + _capped(move, 0.5 * h)
     for _ in range(2):
         points = _newton(points, *_value_and_gradient(sdf, points, step), 0.5 * h)
     return points
