@@ -544,9 +544,10 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
     (d+_k − d−_k)/2 · u_k`` for evenly spaced ``u_k``, moves it, capped at half its radius per
     iteration and kept only where it makes the section more symmetric (the mean asymmetry
     ``|d+ − d−| / (d+ + d−)`` over the pairs drops) and the node stays inside; a rejected move is
-    retried at half the step. A leaf's tangent points to its
-    neighbour. Junctions and nodes closer to a junction than their radius do not move: there the
-    cross-section is not a tube's.
+    retried at half the step. A leaf's tangent points to the node two steps back along its
+    chain (its neighbour, where that is a junction or another leaf). Junctions and nodes
+    closer to a junction than their radius do not move: there the cross-section is not a
+    tube's.
 
     This is the centring that the SDF term of the seed (§3.3, eq. 7) and the medial velocity of
     mean-curvature-flow skeletons perform during the flow; here it is done once on the
@@ -584,6 +585,15 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
     mid = np.flatnonzero((deg == 1) | (deg == 2))
     prev_ = half[first[mid], 1]
     next_ = np.where(deg[mid] == 2, half[np.minimum(first[mid] + 1, len(half) - 1), 1], mid)
+    # A leaf's tangent reaches two nodes back where its chain allows: with the neighbour alone,
+    # a neighbour slightly off the axis tilts the leaf's section across the cap, whose
+    # symmetric point then lies off the axis (cylinder caps ended 0.64 r off it).
+    leaf = deg[mid] == 1
+    nb1 = prev_[leaf]
+    two = deg[nb1] == 2
+    a, b = half[first[nb1], 1], half[np.minimum(first[nb1] + 1, len(half) - 1), 1]
+    back = np.where(a == mid[leaf], b, a)
+    prev_[leaf] = np.where(two, back, nb1)
     junctions = np.flatnonzero(deg >= 3)
     if len(junctions):
         gap, _ = cKDTree(skel.nodes[junctions]).query(skel.nodes[mid])

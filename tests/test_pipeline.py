@@ -39,6 +39,19 @@ def test_cylinder_skeleton_is_its_axis():
     assert quality.axis_coverage(s.nodes, f.axes, f.axis_radii, tol=1.0) > 0.9
 
 
+@pytest.mark.parametrize("resolution", [40, 48])
+def test_cylinder_cap_leaves_stay_on_the_axis(resolution):
+    # A leaf's section is taken across the chord two nodes back: across its neighbour alone,
+    # the cap's section tilted and the leaf ended 0.54 r (48) and 0.64 r (30, float32) off.
+    f = shapes.cylinder(resolution=resolution)
+    s = jaxskel.skeletonize((f.vertices, f.faces))
+    a, b = f.axes[0][0], f.axes[0][-1]
+    t = (b - a) / np.linalg.norm(b - a)
+    off = s.nodes[s.leaves] - a
+    lateral = np.linalg.norm(off - (off @ t)[:, None] * t, axis=1)
+    assert len(s.leaves) == 2 and lateral.max() < 0.35 * f.axis_radii[0][0]
+
+
 def test_every_input_vertex_is_mapped_and_nothing_is_nan():
     f = figure("y_shape", 30)
     s = skeleton_of("y_shape", 30)
