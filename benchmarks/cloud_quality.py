@@ -19,12 +19,18 @@ Usage::
 
     python benchmarks/cloud_quality.py [--points 5000] [--noise 0.01] [--only NAME]
         [--no-figures] [--no-real] [--no-speed] [--no-messy] [--previews DIR] [--json out.json]
+        [--dtype float32|float64] [--pc-skeletor]
+
+With ``--pc-skeletor`` (and ``JAXSKEL_PCSKELETOR_PYTHON`` naming an interpreter that has it, see
+``peers.run_pcskeletor``), pc-skeletor's LBC runs on the same clouds; its seconds are the
+skeletonization inside its driver, without start-up.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -32,19 +38,27 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-import jaxskel
-from jaxskel import quality
-from jaxskel.constants import SKELETON_MAX_VERTICES
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import peers  # noqa: E402
+
+import jaxskel  # noqa: E402
+from jaxskel import quality  # noqa: E402
+from jaxskel.constants import SKELETON_MAX_VERTICES  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".glb", ".mesh")
+
+
+#: Contraction parameters of every run (``--dtype`` sets their kernel type).
+PARAMS = jaxskel.ContractionParams()
 
 
 def timed(source, **kw):
     t = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        skel = jaxskel.skeletonize(source, **kw)
+        skel = jaxskel.skeletonize(source, PARAMS, **kw)
     return skel, time.perf_counter() - t
 
 
@@ -67,22 +81,31 @@ def figure_rows(args):
                   fig.scan(args.points, args.noise))]
         for kind, source in cases:
             skel, seconds = timed(source)
-            s = quality.summarize(fig.vertices, fig.faces, skel.nodes, skel.edges)
-            rows.append({"figure": fig.name, "input": kind, "genus": fig.genus,
-                         "limbs": fig.limbs, "cycle_rank": s["cycle_rank"],
-                         "leaves": s["leaves"], "inside": s["inside"],
-                         "median_centredness": s["median_centredness"], "seconds": seconds,
-                         "finite": bool(np.isfinite(skel.nodes).all())})
-            r = rows[-1]
-            print(f"| {fig.name} | {kind} | {fig.genus} | {r['cycle_rank']} | {fig.limbs} | "
-                  f"{r['leaves']} | {r['inside']:.3f} | {r['median_centredness']:.3f} | "
-                  f"{seconds:.1f} |", flush=True)
+            runs = [(kind, skel.nodes, skel.edges, seconds)]
+            if args.pc_skeletor and kind != "mesh":
+                peer = peers.run_pcskeletor(source)
+                if peer:
+                    runs.append((f"{kind}, pc-skeletor", peer["nodes"], peer["edges"],
+                                 peer["seconds"]))
+                else:
+                    print(f"# pc-skeletor skipped: {peer.reason}", flush=True)
+            for label, nodes, edges, secs in runs:
+                s = quality.summarize(fig.vertices, fig.faces, nodes, edges)
+                rows.append({"figure": fig.name, "input": label, "genus": fig.genus,
+                             "limbs": fig.limbs, "cycle_rank": s["cycle_rank"],
+                             "leaves": s["leaves"], "inside": s["inside"],
+                             "median_centredness": s["median_centredness"], "seconds": secs,
+                             "finite": bool(np.isfinite(nodes).all())})
+                r = rows[-1]
+                print(f"| {fig.name} | {label} | {fig.genus} | {r['cycle_rank']} | {fig.limbs} | "
+                      f"{r['leaves']} | {r['inside']:.3f} | {r['median_centredness']:.3f} | "
+                      f"{secs:.1f} |", flush=True)
     return rows
 
 
-def _polyline_samples(skel, spacing):
-    pts, _, _ = quality.sample_edges(skel.nodes, skel.edges, spacing)
-    return pts if len(pts) else skel.nodes
+def _polyline_samples(nodes, edges, spacing):
+    pts, _, _ = quality.sample_edges(nodes, edges, spacing)
+    return pts if len(pts) else nodes
 
 
 def real_rows(args):
@@ -96,28 +119,37 @@ def real_rows(args):
         graph, skel, seconds = load_and_skeletonize(path)
         pts = graph.input_vertices
         diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
-        row = {"cloud": str(path.relative_to(DATA)), "points": len(pts),
-               "nodes": len(skel.nodes), "cycle_rank": skel.cycle_rank,
-               "leaves": len(skel.leaves), "seconds": seconds,
-               "finite": bool(np.isfinite(skel.nodes).all())}
-        if path.name == "HS-SIWOOD.csv" and reference.is_file():
-            ref = np.loadtxt(reference)
-            ours = _polyline_samples(skel, 0.002 * diag)
-            to_ref = cKDTree(ref).query(ours)[0] / diag
-            from_ref = cKDTree(ours).query(ref)[0] / diag
-            row.update(to_reference_median=float(np.median(to_ref)),
-                       to_reference_p95=float(np.percentile(to_ref, 95)),
-                       reference_to_ours_median=float(np.median(from_ref)),
-                       reference_to_ours_p95=float(np.percentile(from_ref, 95)))
-        rows.append(row)
-        extra = ""
-        if "to_reference_median" in row:
-            extra = (f" ours→reference median {row['to_reference_median']:.4f}, p95 "
-                     f"{row['to_reference_p95']:.4f}; reference→ours median "
-                     f"{row['reference_to_ours_median']:.4f}, p95 "
-                     f"{row['reference_to_ours_p95']:.4f} (× diagonal)")
-        print(f"| {row['cloud']} | {row['points']} | {row['nodes']} | {row['cycle_rank']} | "
-              f"{row['leaves']} | {seconds:.1f} |{extra}", flush=True)
+        runs = [(str(path.relative_to(DATA)), skel.nodes, skel.edges, seconds)]
+        if args.pc_skeletor:
+            peer = peers.run_pcskeletor(pts)
+            if peer:
+                runs.append((f"{path.relative_to(DATA)} (pc-skeletor)", peer["nodes"],
+                             peer["edges"], peer["seconds"]))
+            else:
+                print(f"# pc-skeletor skipped: {peer.reason}", flush=True)
+        for label, nodes, edges, secs in runs:
+            row = {"cloud": label, "points": len(pts), "nodes": len(nodes),
+                   "cycle_rank": quality.cycle_rank(len(nodes), edges),
+                   "leaves": quality.leaf_count(len(nodes), edges), "seconds": secs,
+                   "finite": bool(np.isfinite(nodes).all())}
+            if path.name == "HS-SIWOOD.csv" and reference.is_file():
+                ref = np.loadtxt(reference)
+                ours = _polyline_samples(nodes, edges, 0.002 * diag)
+                to_ref = cKDTree(ref).query(ours)[0] / diag
+                from_ref = cKDTree(ours).query(ref)[0] / diag
+                row.update(to_reference_median=float(np.median(to_ref)),
+                           to_reference_p95=float(np.percentile(to_ref, 95)),
+                           reference_to_ours_median=float(np.median(from_ref)),
+                           reference_to_ours_p95=float(np.percentile(from_ref, 95)))
+            rows.append(row)
+            extra = ""
+            if "to_reference_median" in row:
+                extra = (f" skeleton→reference median {row['to_reference_median']:.4f}, p95 "
+                         f"{row['to_reference_p95']:.4f}; reference→skeleton median "
+                         f"{row['reference_to_ours_median']:.4f}, p95 "
+                         f"{row['reference_to_ours_p95']:.4f} (× diagonal)")
+            print(f"| {row['cloud']} | {row['points']} | {row['nodes']} | {row['cycle_rank']} | "
+                  f"{row['leaves']} | {secs:.1f} |{extra}", flush=True)
         if args.previews:
             jaxskel.save_preview(Path(args.previews) / f"{path.stem}.png", graph.vertices,
                                  graph.faces, skel.nodes, skel.edges, title=path.name)
@@ -189,7 +221,15 @@ def main(argv=None) -> int:
     ap.add_argument("--no-messy", action="store_true")
     ap.add_argument("--previews", default=None)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--pc-skeletor", action="store_true",
+                    help="also run pc-skeletor on the figures' clouds (needs "
+                         "JAXSKEL_PCSKELETOR_PYTHON; see benchmarks/peers.py)")
+    ap.add_argument("--dtype", choices=("float32", "float64"), default=None,
+                    help="the contraction kernel's type (default: the library's)")
     args = ap.parse_args(argv)
+    global PARAMS
+    if args.dtype:
+        PARAMS = PARAMS.replace(dtype=args.dtype)
     if args.previews:
         Path(args.previews).mkdir(parents=True, exist_ok=True)
     out = {}

@@ -1,4 +1,5 @@
-"""Peers run side by side with jaxskel: CGAL's mean-curvature-flow skeleton and skeletor.
+"""Peers run side by side with jaxskel: CGAL's mean-curvature-flow skeleton, skeletor and, on
+point clouds, pc-skeletor.
 
 Every runner takes a triangle mesh as plain arrays and returns the same dictionary::
 
@@ -218,6 +219,52 @@ def run_cgal(vertices, faces, timeout: float | None = 1800.0) -> dict | Unavaila
 
 
 # --- skeletor --------------------------------------------------------------------------------
+#: A Python interpreter with pc-skeletor installed (its own environment: open3d, and mistree,
+#: whose Fortran build needs numpy < 2 and a Fortran compiler); see :func:`run_pcskeletor`.
+PCSKELETOR_PYTHON_ENV = "JAXSKEL_PCSKELETOR_PYTHON"
+
+
+def run_pcskeletor(points, timeout: float = 600.0) -> dict | Unavailable:
+    """Skeletonize a point cloud with pc-skeletor's LBC (defaults), in its own interpreter.
+
+    pc-skeletor does not install beside jaxskel (open3d, and mistree's Fortran build against
+    numpy < 2), so it runs through ``benchmarks/pcskeletor_driver.py`` under the Python named by
+    the environment variable ``JAXSKEL_PCSKELETOR_PYTHON``. One way to make such an interpreter
+    (Debian, Python 3.11): ``apt-get install gfortran libusb-1.0-0``; ``python -m venv pcs``;
+    ``pcs/bin/pip install "numpy==1.26.4" "setuptools<60" wheel charset_normalizer``;
+    ``pcs/bin/pip install --no-build-isolation mistree==1.2.0`` (with its ``setup.py`` opening
+    README.md as UTF-8); ``pcs/bin/pip install "numpy==1.26.4" open3d robust_laplacian networkx
+    imageio tqdm matplotlib``; ``pcs/bin/pip install --no-deps pc-skeletor``.
+
+    Returns
+    -------
+    dict or Unavailable
+        ``nodes``, ``edges`` (its skeleton graph: a minimum spanning tree, so loops are lost by
+        construction), ``seconds`` (inside the driver), ``wall`` (with start-up and I/O); or
+        why it did not run.
+    """
+    python = os.environ.get(PCSKELETOR_PYTHON_ENV)
+    if not python:
+        return Unavailable(f"pc-skeletor needs its own interpreter; set {PCSKELETOR_PYTHON_ENV} "
+                           "(see peers.run_pcskeletor).")
+    with tempfile.TemporaryDirectory(prefix="jaxskel_pcs_") as tmp:
+        src, dst = Path(tmp) / "points.npy", Path(tmp) / "out.npz"
+        np.save(src, np.asarray(points, dtype=np.float64))
+        t = time.perf_counter()
+        try:
+            done = subprocess.run([python, str(HERE / "pcskeletor_driver.py"), str(src),
+                                   str(dst)], capture_output=True, text=True, timeout=timeout,
+                                  check=False)
+        except subprocess.TimeoutExpired:
+            return Unavailable(f"pc-skeletor took more than {timeout:.0f} s.")
+        wall = time.perf_counter() - t
+        if done.returncode != 0 or not dst.exists():
+            return Unavailable(f"pc-skeletor failed: {done.stderr.strip()[-300:]}")
+        out = np.load(dst)
+        return {"nodes": out["nodes"], "edges": out["edges"], "seconds": float(out["seconds"]),
+                "wall": wall}
+
+
 def run_skeletor(
     vertices,
     faces,
