@@ -17,7 +17,8 @@ bundled quadruped at increasing grid resolutions, and a real figure from ``../sh
 refined by midpoint subdivision (×4 vertices per step). ``--max-vertices`` bounds the ladder
 (default 60k, which fits a routine run; the 200k and 1M rungs take many minutes).
 
-    python benchmarks/speed.py [--max-vertices 60000] [--no-skeletor] [--json rows.json]
+    python benchmarks/speed.py [--max-vertices 60000] [--no-skeletor] [--dtype float64]
+                               [--json rows.json]
 """
 
 from __future__ import annotations
@@ -74,27 +75,27 @@ def ladder(max_vertices: int):
     return [c for c in cases if len(c[1]) <= max_vertices]
 
 
-def run_jaxskel(vertices, faces) -> dict:
+def run_jaxskel(vertices, faces, params=None) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t = time.perf_counter()
-        jaxskel.skeletonize((vertices, faces))
+        jaxskel.skeletonize((vertices, faces), params)
         cold = time.perf_counter() - t
         t = time.perf_counter()
-        s = jaxskel.skeletonize((vertices, faces))
+        s = jaxskel.skeletonize((vertices, faces), params)
         warm = time.perf_counter() - t
     d = s.diagnostics
     return {"cold": cold, "warm": warm, "contract": s.timings["contract"],
             "iterations": d["contraction_iterations"], "cg": d["cg_iterations"]}
 
 
-def run_cli(vertices, faces) -> dict:
+def run_cli(vertices, faces, float64: bool = False) -> dict:
     """The command line in a fresh process: wall time and peak RSS (MB)."""
     with tempfile.TemporaryDirectory(prefix="jaxskel_speed_") as tmp:
         mesh = Path(tmp) / "mesh.off"
         peers.write_off(mesh, np.asarray(vertices), np.asarray(faces))
         cmd = [sys.executable, "-m", "jaxskel.cli", "skeletonize", str(mesh), "-o",
-               str(Path(tmp) / "out.json"), "-q"]
+               str(Path(tmp) / "out.json"), "-q"] + (["--float64"] if float64 else [])
         t = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         _, status, usage = os.wait4(proc.pid, 0)
@@ -113,10 +114,14 @@ def main(argv=None) -> int:
     ap.add_argument("--no-cli", action="store_true")
     ap.add_argument("--only", default="", help="comma-separated substrings of rung labels")
     ap.add_argument("--json", help="write all rows to this file")
+    ap.add_argument("--dtype", choices=("float32", "float64"), default="float32",
+                    help="jaxskel's contraction kernel type (default float32, the library's)")
     args = ap.parse_args(argv)
+    params = jaxskel.ContractionParams(dtype=args.dtype)
 
     print(f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"python {platform.python_version()}, jax {jax.__version__}", flush=True)
+          f"python {platform.python_version()}, jax {jax.__version__}; jaxskel kernel "
+          f"{args.dtype}", flush=True)
     header = ("| mesh | V | jaxskel warm s | cold s | CLI s | CLI peak MB | outer it | CG it | "
               "CGAL s | skeletor s (contract) | warm/CGAL | CLI/CGAL | skeletor contract/"
               "jaxskel contract |")
@@ -128,9 +133,9 @@ def main(argv=None) -> int:
         if keys and not any(k in label for k in keys):
             continue
         row = {"mesh": label, "vertices": len(v)}
-        row.update(run_jaxskel(v, f))
+        row.update(run_jaxskel(v, f, params))
         if not args.no_cli:
-            row.update(run_cli(v, f))
+            row.update(run_cli(v, f, float64=args.dtype == "float64"))
         if not args.no_cgal:
             res = peers.run_cgal(v, f)
             row["cgal"] = res["seconds"] if res else float("nan")

@@ -2,8 +2,9 @@
 
 import jax as _jax
 
-# The normal equations of the contraction are fourth order and their weights span eight orders of
-# magnitude; CG on them is not reliable in float32. jaxskel computes in float64.
+# float64 must be at hand: the host-side geometry (loading, SDF, surgery) works in it, and so can
+# the contraction (ContractionParams.dtype="float64", which the gradient checks and tune use).
+# The contraction's default is float32 (see ContractionParams.dtype).
 _jax.config.update("jax_enable_x64", True)
 
 

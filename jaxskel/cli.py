@@ -47,6 +47,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="SDF-modulated attraction weights, so thin parts survive thick ones")
     sdf.add_argument("--sdf-grouping", action="store_true",
                      help="local grouping distance from the SDF in simplification")
+    sk.add_argument("--float64", action="store_true",
+                    help="contract in float64 (default: float32, the faster; same quality)")
     sk.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
 
     bt = sub.add_parser("batch", help="skeletonize several scans (poses of one mesh, or clouds) "
@@ -183,11 +185,11 @@ def main(argv: list[str] | None = None) -> int:
         points = True if args.points else False if args.mesh else "auto"
         graph = jaxskel.load(args.input, bridge=not args.no_bridge, max_vertices=cap or None,
                              points=points, k=args.k)
-        params = None
-        if args.sdf or args.sdf_centre or args.sdf_weights or args.sdf_grouping:
-            params = jaxskel.ContractionParams.with_sdf(
-                centring=args.sdf or args.sdf_centre, weights=args.sdf or args.sdf_weights,
-                grouping=args.sdf or args.sdf_grouping)
+        params = jaxskel.ContractionParams.with_sdf(
+            centring=args.sdf or args.sdf_centre, weights=args.sdf or args.sdf_weights,
+            grouping=args.sdf or args.sdf_grouping)
+        if args.float64:
+            params = params.replace(dtype="float64")
         skel = jaxskel.skeletonize(graph, params, segments=args.segments, quiet=args.quiet)
         _write(skel, graph.vertices, graph.faces, args.output, args.obj, args.preview)
         return 0

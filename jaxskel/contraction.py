@@ -33,6 +33,8 @@ from .solve import SolveInfo, fixed_pcg, spd_solve
 REASONS = ("running", "volume", "area", "max_iterations", "unstable", "stalled")
 #: Values of ``ContractionParams.preconditioner``.
 PRECONDITIONERS = ("auto", "multigrid", "jacobi")
+#: Values of ``ContractionParams.dtype``.
+DTYPES = ("float32", "float64")
 #: ``preconditioner="auto"`` takes multigrid from this many graph vertices on, Jacobi below: on
 #: small meshes the cycle's many small kernels cost more than the inner CG steps they replace.
 #: (Closed meshes of 3k-5k vertices, warm contraction: multigrid 20.0 s in all against 23.1 s,
@@ -109,6 +111,12 @@ class ContractionParams:
     multigrid_cycles, multigrid_degree, multigrid_gamma : int
         Multigrid only: stationary cycles per ``P⁻¹``, Chebyshev smoothing steps, and coarse
         repetitions (1: V-cycle, 2: W-cycle); see :func:`jaxskel.multigrid.vcycle`.
+    dtype : str
+        Floating-point type of the kernel: ``"float32"`` (default, the fast one: half the
+        memory traffic of every gather) or ``"float64"``. The host-side set-up (neighbourhoods,
+        SDF, surgery) is float64 either way, and so are the returned positions in the input's
+        units. The two agree on the skeleton-quality figures (README); gradients for
+        ``jax.test_util.check_grads`` want ``"float64"``.
     """
 
     wl0: float = 0.1
@@ -133,6 +141,7 @@ class ContractionParams:
     multigrid_cycles: int = _static(2)
     multigrid_degree: int = _static(3)
     multigrid_gamma: int = _static(2)
+    dtype: str = _static("float32")
 
     def __post_init__(self):
         # Validate plain numbers only: JAX rebuilds the dataclass with tracers.
@@ -151,6 +160,9 @@ class ContractionParams:
         if self.preconditioner not in PRECONDITIONERS:
             raise ValueError(f"ContractionParams.preconditioner must be one of {PRECONDITIONERS}, "
                              f"got {self.preconditioner!r}.")
+        if self.dtype not in DTYPES:
+            raise ValueError(f"ContractionParams.dtype must be one of {DTYPES}, got "
+                             f"{self.dtype!r}.")
         if self.max_iterations < 1:
             raise ValueError("ContractionParams.max_iterations must be >= 1.")
 
@@ -499,7 +511,21 @@ def _kernel_inputs(graphs, p: ContractionParams, pad: bool):
     # Host set-up: concrete arrays even when the caller is being traced (jax.jit of a loss over
     # contractions), so that the multigrid hierarchy can be built from them in numpy.
     with jax.ensure_compile_time_eval():
-        return _kernel_arrays(graphs, p, pad)
+        nb, *rest = _kernel_arrays(graphs, p, pad)
+        return (as_kernel_dtype(nb, p), *rest)
+
+
+def as_kernel_dtype(tree, p: ContractionParams):
+    """The floating arrays of a pytree in the kernel's type ``p.dtype`` (others unchanged).
+    A cast, so gradients flow through it."""
+    dtype = jnp.dtype(p.dtype)
+
+    def cast(a):
+        if a is None or not jnp.issubdtype(jnp.result_type(a), jnp.floating):
+            return a
+        return jnp.asarray(a).astype(dtype)
+
+    return jax.tree_util.tree_map(cast, tree)
 
 
 def _kernel_arrays(graphs, p: ContractionParams, pad: bool):
@@ -576,7 +602,8 @@ def _scan_inputs(graph, p: ContractionParams, n_pad: int, positions=None, centre
         c_pad = jnp.zeros((n_pad, 3), dtype=x.dtype).at[:n].set(jnp.asarray(centres) @ axes)
     if p.sdf_weights:
         s_pad = jnp.ones(n_pad, dtype=x.dtype).at[:n].set(sdf_norm(np.asarray(sdf)))
-    return x, c_pad, s_pad, axes
+    # Turned in float64, then cast: the rotation loses nothing to the kernel's type.
+    return (*as_kernel_dtype((x, c_pad, s_pad), p), axes)
 
 
 def contract(graph, params: ContractionParams | None = None, *, positions=None, centres=None,

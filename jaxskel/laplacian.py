@@ -72,6 +72,12 @@ def _safe_norm(v: jax.Array, axis: int = -1) -> jax.Array:
     return jnp.where(sq > C.TINY, jnp.sqrt(safe), 0.0)
 
 
+def _floor(dtype) -> float:
+    """A denominator floor for ``dtype``: ``TINY``, or more where ``1/TINY²`` (a cotangent's
+    gradient on a face whose vertices coincide) would overflow (float32: 2.3e-13)."""
+    return max(C.TINY, float(jnp.finfo(dtype).tiny) ** (1 / 3))
+
+
 def _triangles(x: jax.Array, nb: Neighbourhoods):
     """Edge vectors of every slot triangle (i, j, o): ``(o→i, o→j)``, each (n, R, P, 3)."""
     xi = x[:, None, None, :]
@@ -104,7 +110,7 @@ def cotangent_weights(x: jax.Array, nb: Neighbourhoods) -> jax.Array:
     dot = jnp.sum(a * b, axis=-1)
     cross = _safe_norm(jnp.cross(a, b))
     scale = _safe_norm(a) * _safe_norm(b)
-    denom = jnp.maximum(cross, scale / C.COT_MAX) + C.TINY
+    denom = jnp.maximum(cross, scale / C.COT_MAX) + _floor(x.dtype)
     cot = jnp.clip(dot / denom, -C.COT_MAX, C.COT_MAX)
     cot = jnp.where(nb.opposite_mask, cot, 0.0)
     w = jnp.clip(jnp.sum(cot, axis=-1), C.W_MIN, C.W_MAX) + nb.ring_bias
@@ -120,8 +126,9 @@ def one_ring_areas(x: jax.Array, nb: Neighbourhoods) -> jax.Array:
 
 
 def gather_sum(table: jax.Array, index: jax.Array, x: jax.Array,
-               materialise: bool = True) -> jax.Array:
-    """``Σ_r table[:, r] · x[index[:, r]]``, one gather per slot fused with its multiply-add.
+               materialise: bool = True, about: jax.Array | None = None) -> jax.Array:
+    """``Σ_r table[:, r] · x[index[:, r]]``, one gather per slot fused with its multiply-add;
+    with ``about``, ``Σ_r table[:, r] · (x[index[:, r]] − about)``.
 
     On XLA's CPU backend this is 2-3× faster than one (n, R, d) gather contracted by
     ``einsum``, which materialises the gathered block and runs a batched product of tiny
@@ -141,6 +148,8 @@ def gather_sum(table: jax.Array, index: jax.Array, x: jax.Array,
         which made two chained multigrid products 10× slower than one. ``False`` is for an
         ``x`` that is already in memory or cheap to recompute (a CG iterate), where the
         unrolled form saves the loop.
+    about : (n, d) float, optional
+        Subtracted from every gathered row (unrolled form only).
 
     Returns
     -------
@@ -149,10 +158,16 @@ def gather_sum(table: jax.Array, index: jax.Array, x: jax.Array,
     table, index, x = jnp.asarray(table), jnp.asarray(index), jnp.asarray(x)
     n, R = table.shape
     if not materialise:
-        acc = table[:, 0, None] * x[index[:, 0]]
+        def term(r):
+            g = x[index[:, r]]
+            return table[:, r, None] * (g if about is None else g - about)
+
+        acc = term(0)
         for r in range(1, R):
-            acc = acc + table[:, r, None] * x[index[:, r]]
+            acc = acc + term(r)
         return acc
+    if about is not None:
+        raise ValueError("laplacian.gather_sum: 'about' needs materialise=False.")
     chunk = min(C.GATHER_CHUNK, max(1, (R + 1) // 2))
     trips = max(2, -(-R // chunk))
     pad = trips * chunk - R
@@ -170,8 +185,12 @@ def gather_sum(table: jax.Array, index: jax.Array, x: jax.Array,
 
 
 def apply(w: jax.Array, nb: Neighbourhoods, x: jax.Array) -> jax.Array:
-    """``L x`` for ``x`` of shape (n, d): gathers only."""
-    return gather_sum(w, nb.ring, x, materialise=False) - jnp.sum(w, axis=1)[:, None] * x
+    """``L x`` for ``x`` of shape (n, d): gathers only.
+
+    Summed as ``Σ_j w_ij (x_j − x_i)``, not ``Σ_j w_ij x_j − (Σ_j w_ij) x_i``: the positions
+    are of order 1 and the edges of order h, and in float32 the second form cancels away
+    most of the digits of a fine mesh's ``L x``."""
+    return gather_sum(w, nb.ring, x, materialise=False, about=x)
 
 
 def apply_transpose(w: jax.Array, nb: Neighbourhoods, y: jax.Array) -> jax.Array:

@@ -187,7 +187,10 @@ def tune(sources: Sequence, params: ContractionParams | None = None, *,
     # Jacobi-CG throughout (the solution does not depend on the preconditioner): with the
     # multigrid cycle the loss and gradient of a 1.7k-vertex figure took 14.1 s to compile
     # against 6.7 s, for the same 0.9 s per evaluation.
-    p0 = p0.replace(preconditioner="jacobi")
+    # The fit runs in float64: L-BFGS-B's line search compares losses that differ in their
+    # fifth digit, which float32 solves stopped at a relative residual of 1e-6 do not resolve.
+    # The fitted parameters keep the caller's dtype.
+    p0 = p0.replace(preconditioner="jacobi", dtype="float64")
     prepared = []
     for g, sdf in zip(graphs, sdfs, strict=True):
         inputs = batch_inputs([g], p0, sdf=[sdf] if p0.uses_sdf else None, shared=True)

@@ -49,7 +49,9 @@ def test_poses_equal_a_loop_over_poses(y_poses):
 
 def test_chunks_of_the_batch_give_the_same_result(y_poses):
     f, g, poses = y_poses
-    p = jaxskel.ContractionParams(max_iterations=3)
+    # float64: the vmapped and the chunked batch sum in different orders, and float32 CG
+    # iterates that round differently part at the level of the CG tolerance.
+    p = jaxskel.ContractionParams(max_iterations=3, dtype="float64")
     whole = jaxskel.contract_batch(g, poses, p, chunk=None)  # one vmap over the batch
     for chunk in (1, 2, "auto"):  # 2 pads the batch of 3 with a repeated scan
         part = jaxskel.contract_batch(g, poses, p, chunk=chunk)
@@ -86,7 +88,8 @@ def test_point_cloud_scans_of_different_sizes_are_padded(rng):
         pts, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
         graphs.append(jaxskel.load(pts @ Rotation.random(random_state=rng).as_matrix().T))
     assert len({g.n for g in graphs}) == 3
-    p = jaxskel.ContractionParams(max_iterations=4, preconditioner="jacobi")
+    # float64: padding changes the order of the sums (see the chunk test).
+    p = jaxskel.ContractionParams(max_iterations=4, preconditioner="jacobi", dtype="float64")
     batch = jaxskel.contract_batch(graphs, params=p)
     assert [r.positions.shape for r in batch] == [(g.n, 3) for g in graphs]
     for g, r in zip(graphs, batch, strict=True):

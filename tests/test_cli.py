@@ -33,6 +33,13 @@ def test_skeletonize_file(tmp_path, capsys):
     assert np.isfinite(np.array(d["nodes"])).all()
     assert (tmp_path / "s.png").stat().st_size > 0
     assert "contraction" in capsys.readouterr().err
+    assert d["params"]["dtype"] == "float32"
+    # --float64 contracts in float64: the same skeleton to within the CG tolerance.
+    out64 = tmp_path / "s64.json"
+    assert main(["skeletonize", str(src), "-o", str(out64), "--float64", "-q"]) == 0
+    d64 = json.loads(out64.read_text())
+    assert d64["params"]["dtype"] == "float64"
+    assert len(d64["edges"]) - len(d64["nodes"]) == len(d["edges"]) - len(d["nodes"])
 
 
 def test_bad_input_exits_with_message(tmp_path, capsys):

@@ -73,19 +73,26 @@ def test_units_rigid_motion_and_padding_do_not_change_the_result(cylinder, rng):
     b = jaxskel.contract(jaxskel.load(((y @ q.T) * 1000.0 + 12345.0, fy)))
     np.testing.assert_allclose(np.asarray(b.positions),
                                np.asarray(a.positions) @ q.T * 1000.0 + 12345.0, atol=1e-7)
+    # Padding changes the order of the sums: equal to rounding in float64, to the CG tolerance
+    # in float32 (the default).
     r3 = jaxskel.contract(g, pad=False)
-    np.testing.assert_allclose(np.asarray(r3.positions), np.asarray(r.positions), atol=1e-8)
+    np.testing.assert_allclose(np.asarray(r3.positions), np.asarray(r.positions), atol=2e-5)
+    p64 = ContractionParams(dtype="float64")
+    np.testing.assert_allclose(np.asarray(jaxskel.contract(g, p64, pad=False).positions),
+                               np.asarray(jaxskel.contract(g, p64).positions), atol=1e-8)
 
 
 def test_jit_and_no_jit_agree():
     m = trimesh.creation.icosphere(subdivisions=1)
     g = jaxskel.load(m)
-    p = ContractionParams(max_iterations=1, cg_max_iterations=8)
-    with pytest.warns(ContractionWarning, match="did not collapse"):
-        a = jaxskel.contract(g, p)
-        b = jaxskel.contract(g, p, jit=False)
-    np.testing.assert_allclose(np.asarray(a.positions), np.asarray(b.positions), atol=1e-10)
-    assert int(a.iterations) == int(b.iterations)
+    for dtype, tol in (("float64", 1e-10), ("float32", 1e-6)):
+        p = ContractionParams(max_iterations=1, cg_max_iterations=8, dtype=dtype)
+        with pytest.warns(ContractionWarning, match="did not collapse"):
+            a = jaxskel.contract(g, p)
+            b = jaxskel.contract(g, p, jit=False)
+        # (Compiled, XLA fuses and reorders float32 sums that op by op are rounded apart.)
+        np.testing.assert_allclose(np.asarray(a.positions), np.asarray(b.positions), atol=tol)
+        assert int(a.iterations) == int(b.iterations)
 
 
 def test_flat_open_sheet_warns_and_stays_finite():
@@ -124,7 +131,7 @@ def test_gradient_with_respect_to_parameters_is_finite(preconditioner):
 def test_preconditioners_agree():
     g = jaxskel.load(trimesh.creation.icosphere(subdivisions=3))
     p = ContractionParams(max_iterations=3, cg_tol=1e-11, cg_max_iterations=1000,
-                          preconditioner="multigrid")
+                          preconditioner="multigrid", dtype="float64")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ContractionWarning)
         a = jaxskel.contract(g, p)
@@ -220,3 +227,22 @@ def test_sdf_weights_hold_thin_parts():
     move_held = np.linalg.norm(held - g.positions, axis=1)
     assert np.isfinite(held).all()
     assert np.median(move_held[thin]) < np.median(move[thin])
+
+
+def test_float32_kernel_agrees_with_float64():
+    f = shapes.y_shape(resolution=30)
+    g = jaxskel.load((f.vertices, f.faces))
+    a = jaxskel.contract(g)
+    b = jaxskel.contract(g, ContractionParams(dtype="float64"))
+    assert a.history.cg_residual.dtype == np.float32  # the kernel ran in float32
+    assert b.history.cg_residual.dtype == np.float64
+    assert a.positions.dtype == np.float64  # turned back to the input's frame in float64
+    diag = np.linalg.norm(np.ptp(f.vertices, axis=0))
+    err = np.linalg.norm(np.asarray(a.positions) - np.asarray(b.positions), axis=1) / diag
+    assert np.median(err) < 1e-4 and err.max() < 1e-2
+    assert int(a.iterations) == int(b.iterations) and int(a.reason) == int(b.reason)
+    sa = jaxskel.skeletonize(g)
+    sb = jaxskel.skeletonize(g, ContractionParams(dtype="float64"))
+    assert (sa.cycle_rank, len(sa.leaves)) == (sb.cycle_rank, len(sb.leaves)) == (0, f.limbs)
+    with pytest.raises(ValueError, match="dtype"):
+        ContractionParams(dtype="float16")

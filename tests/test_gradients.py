@@ -19,7 +19,7 @@ from jaxskel import laplacian as lap
 #: within the checked iterations (a stop is a discrete decision: a step of a finite difference
 #: must not cross one).
 EXACT = dict(cg_tol=1e-13, cg_max_iterations=2000, area_ratio=1e-12, volume_ratio=1e-12,
-             stall_ratio=10.0, preconditioner="jacobi")
+             stall_ratio=10.0, preconditioner="jacobi", dtype="float64")
 
 
 @pytest.fixture(scope="module")
