@@ -112,10 +112,11 @@ class ContractionParams:
         Multigrid only: stationary cycles per ``P⁻¹``, Chebyshev smoothing steps, and coarse
         repetitions (1: V-cycle, 2: W-cycle); see :func:`jaxskel.multigrid.vcycle`.
     dtype : str
-        Floating-point type of the kernel: ``"float32"`` (default, the fast one: half the
-        memory traffic of every gather) or ``"float64"``. The host-side set-up (neighbourhoods,
-        SDF, surgery) is float64 either way, and so are the returned positions in the input's
-        units. The two agree on the skeleton-quality figures (README); gradients for
+        Floating-point type of the kernel: ``"float32"`` (default: half the memory traffic of
+        every gather; 5-12% faster warm on a 2-core CPU, where the number of gathers rather
+        than their width sets the time) or ``"float64"``. The host-side set-up
+        (neighbourhoods, SDF, surgery) is float64 either way, and so are the returned
+        positions. The two agree on the skeleton-quality figures (README); gradients for
         ``jax.test_util.check_grads`` want ``"float64"``.
     """
 
@@ -512,10 +513,10 @@ def _kernel_inputs(graphs, p: ContractionParams, pad: bool):
     # contractions), so that the multigrid hierarchy can be built from them in numpy.
     with jax.ensure_compile_time_eval():
         nb, *rest = _kernel_arrays(graphs, p, pad)
-        return (as_kernel_dtype(nb, p), *rest)
+        return (_as_kernel_dtype(nb, p), *rest)
 
 
-def as_kernel_dtype(tree, p: ContractionParams):
+def _as_kernel_dtype(tree, p: ContractionParams):
     """The floating arrays of a pytree in the kernel's type ``p.dtype`` (others unchanged).
     A cast, so gradients flow through it."""
     dtype = jnp.dtype(p.dtype)
@@ -603,7 +604,7 @@ def _scan_inputs(graph, p: ContractionParams, n_pad: int, positions=None, centre
     if p.sdf_weights:
         s_pad = jnp.ones(n_pad, dtype=x.dtype).at[:n].set(sdf_norm(np.asarray(sdf)))
     # Turned in float64, then cast: the rotation loses nothing to the kernel's type.
-    return (*as_kernel_dtype((x, c_pad, s_pad), p), axes)
+    return (*_as_kernel_dtype((x, c_pad, s_pad), p), axes)
 
 
 def contract(graph, params: ContractionParams | None = None, *, positions=None, centres=None,
