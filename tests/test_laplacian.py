@@ -132,3 +132,11 @@ def test_gather_sum_matches_dense_product_and_chains(slots, materialise, rng):
     np.testing.assert_allclose(chain, dense_sq @ (2.0 * dense @ x), atol=1e-12)
     # float32 values with float64 weights promote.
     assert lap.gather_sum(table, index, x.astype(np.float32), materialise).dtype == jnp.float64
+    # Differences from a per-row centre (the form laplacian.apply uses): unrolled form only.
+    about = rng.normal(size=(n, 3))
+    if materialise:
+        with pytest.raises(ValueError, match="about"):
+            lap.gather_sum(table, index, x, materialise, about=about)
+    else:
+        np.testing.assert_allclose(lap.gather_sum(table, index, x, False, about=about),
+                                   dense @ x - table.sum(axis=1)[:, None] * about, atol=1e-12)
