@@ -83,12 +83,7 @@ def figure_rows(args):
             skel, seconds = timed(source)
             runs = [(kind, skel.nodes, skel.edges, seconds)]
             if args.pc_skeletor and kind != "mesh":
-                peer = peers.run_pcskeletor(source)
-                if peer:
-                    runs.append((f"{kind}, pc-skeletor", peer["nodes"], peer["edges"],
-                                 peer["seconds"]))
-                else:
-                    print(f"# pc-skeletor skipped: {peer.reason}", flush=True)
+                runs += _pc_skeletor(source, f"{kind}, pc-skeletor")
             for label, nodes, edges, secs in runs:
                 s = quality.summarize(fig.vertices, fig.faces, nodes, edges)
                 rows.append({"figure": fig.name, "input": label, "genus": fig.genus,
@@ -101,6 +96,16 @@ def figure_rows(args):
                       f"{r['leaves']} | {r['inside']:.3f} | {r['median_centredness']:.3f} | "
                       f"{secs:.1f} |", flush=True)
     return rows
+
+
+def _pc_skeletor(points, label):
+    """``[(label, nodes, edges, seconds)]`` of pc-skeletor on ``points``, or ``[]`` (and why,
+    on stdout) where it did not run."""
+    peer = peers.run_pcskeletor(points)
+    if not peer:
+        print(f"# pc-skeletor skipped: {peer.reason}", flush=True)
+        return []
+    return [(label, peer["nodes"], peer["edges"], peer["seconds"])]
 
 
 def _polyline_samples(nodes, edges, spacing):
@@ -121,19 +126,15 @@ def real_rows(args):
         diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
         runs = [(str(path.relative_to(DATA)), skel.nodes, skel.edges, seconds)]
         if args.pc_skeletor:
-            peer = peers.run_pcskeletor(pts)
-            if peer:
-                runs.append((f"{path.relative_to(DATA)} (pc-skeletor)", peer["nodes"],
-                             peer["edges"], peer["seconds"]))
-            else:
-                print(f"# pc-skeletor skipped: {peer.reason}", flush=True)
+            runs += _pc_skeletor(pts, f"{path.relative_to(DATA)} (pc-skeletor)")
+        ref = np.loadtxt(reference) if path.name == "HS-SIWOOD.csv" and reference.is_file() \
+            else None
         for label, nodes, edges, secs in runs:
             row = {"cloud": label, "points": len(pts), "nodes": len(nodes),
                    "cycle_rank": quality.cycle_rank(len(nodes), edges),
                    "leaves": quality.leaf_count(len(nodes), edges), "seconds": secs,
                    "finite": bool(np.isfinite(nodes).all())}
-            if path.name == "HS-SIWOOD.csv" and reference.is_file():
-                ref = np.loadtxt(reference)
+            if ref is not None:
                 ours = _polyline_samples(nodes, edges, 0.002 * diag)
                 to_ref = cKDTree(ref).query(ours)[0] / diag
                 from_ref = cKDTree(ours).query(ref)[0] / diag

@@ -5,8 +5,8 @@ numpy < 2; see :func:`peers.run_pcskeletor`).
     PYTHON_WITH_PC_SKELETOR pcskeletor_driver.py points.npy out.npz
 
 Writes ``nodes`` (K, 3), ``edges`` (E, 2) of the skeleton graph (pc-skeletor's minimum spanning
-tree over farthest-point samples of the contracted cloud), ``contracted`` (n, 3) and
-``seconds`` (contraction plus topology, without start-up and file I/O).
+tree over farthest-point samples of the contracted cloud) and ``seconds`` (contraction plus
+topology, without start-up and file I/O).
 """
 
 import contextlib
@@ -47,15 +47,14 @@ def main(src: str, dst: str) -> int:
     t = time.perf_counter()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         lbc = LBC(point_cloud=cloud)  # pc-skeletor's defaults
-        contracted = lbc.extract_skeleton()
+        lbc.extract_skeleton()
         lbc.extract_topology()
     seconds = time.perf_counter() - t
     g = lbc.skeleton_graph
     index = {node: i for i, node in enumerate(g.nodes)}
     nodes = np.array([g.nodes[node]["pos"] for node in g.nodes], dtype=np.float64).reshape(-1, 3)
     edges = np.array([(index[a], index[b]) for a, b in g.edges], dtype=np.int64).reshape(-1, 2)
-    np.savez(dst, nodes=nodes, edges=edges, contracted=np.asarray(contracted),
-             seconds=seconds)
+    np.savez(dst, nodes=nodes, edges=edges, seconds=seconds)
     return 0
 
 

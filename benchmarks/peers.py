@@ -218,7 +218,7 @@ def run_cgal(vertices, faces, timeout: float | None = 1800.0) -> dict | Unavaila
     }
 
 
-# --- skeletor --------------------------------------------------------------------------------
+# --- pc-skeletor -----------------------------------------------------------------------------
 #: A Python interpreter with pc-skeletor installed (its own environment: open3d, and mistree,
 #: whose Fortran build needs numpy < 2 and a Fortran compiler); see :func:`run_pcskeletor`.
 PCSKELETOR_PYTHON_ENV = "JAXSKEL_PCSKELETOR_PYTHON"
@@ -240,8 +240,8 @@ def run_pcskeletor(points, timeout: float = 600.0) -> dict | Unavailable:
     -------
     dict or Unavailable
         ``nodes``, ``edges`` (its skeleton graph: a minimum spanning tree, so loops are lost by
-        construction), ``seconds`` (inside the driver), ``wall`` (with start-up and I/O); or
-        why it did not run.
+        construction) and ``seconds`` (inside the driver, without start-up and I/O); or why it
+        did not run.
     """
     python = os.environ.get(PCSKELETOR_PYTHON_ENV)
     if not python:
@@ -250,21 +250,19 @@ def run_pcskeletor(points, timeout: float = 600.0) -> dict | Unavailable:
     with tempfile.TemporaryDirectory(prefix="jaxskel_pcs_") as tmp:
         src, dst = Path(tmp) / "points.npy", Path(tmp) / "out.npz"
         np.save(src, np.asarray(points, dtype=np.float64))
-        t = time.perf_counter()
         try:
             done = subprocess.run([python, str(HERE / "pcskeletor_driver.py"), str(src),
                                    str(dst)], capture_output=True, text=True, timeout=timeout,
                                   check=False)
         except subprocess.TimeoutExpired:
             return Unavailable(f"pc-skeletor took more than {timeout:.0f} s.")
-        wall = time.perf_counter() - t
         if done.returncode != 0 or not dst.exists():
             return Unavailable(f"pc-skeletor failed: {done.stderr.strip()[-300:]}")
         out = np.load(dst)
-        return {"nodes": out["nodes"], "edges": out["edges"], "seconds": float(out["seconds"]),
-                "wall": wall}
+        return {"nodes": out["nodes"], "edges": out["edges"], "seconds": float(out["seconds"])}
 
 
+# --- skeletor --------------------------------------------------------------------------------
 def run_skeletor(
     vertices,
     faces,

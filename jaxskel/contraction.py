@@ -522,7 +522,7 @@ def _as_kernel_dtype(tree, p: ContractionParams):
     dtype = jnp.dtype(p.dtype)
 
     def cast(a):
-        if a is None or not jnp.issubdtype(jnp.result_type(a), jnp.floating):
+        if not jnp.issubdtype(jnp.result_type(a), jnp.floating):
             return a
         return jnp.asarray(a).astype(dtype)
 
