@@ -246,11 +246,74 @@ class FaceTree:
                     stack.append((level - 1, *batch))
 
     # -- queries --------------------------------------------------------------------------
-    def inside(self, points: np.ndarray) -> np.ndarray:
-        """(m,) bool: |winding number| above 1/2 at (m, 3) points (either face orientation)."""
+    def inside(self, points: np.ndarray, level: float = 0.5) -> np.ndarray:
+        """(m,) bool: |winding number| above ``level`` at (m, 3) points (either face
+        orientation). The winding number of a closed surface is 0 outside, 1 inside and 1/2 on
+        the surface itself, so a ``level`` below 1/2 counts points on the surface as inside."""
         if len(points) == 0:
             return np.zeros(0, dtype=bool)
-        return np.abs(self.winding(np.asarray(points, dtype=np.float64), _WINDING_BETA)) > 0.5
+        return np.abs(self.winding(np.asarray(points, dtype=np.float64), _WINDING_BETA)) > level
+
+    def crosses(self, triangles: np.ndarray) -> np.ndarray:
+        """(m,) bool: whether the surface meets each of (m, 3, 3) triangles, that is whether an
+        edge of a face crosses the triangle or a side of the triangle crosses a face (the two
+        ways two triangles intersect). Touching counts, within the barycentric slack; a
+        degenerate triangle meets nothing."""
+        tri = np.asarray(triangles, dtype=np.float64).reshape(-1, 3, 3)
+        out = np.zeros(len(tri), dtype=bool)
+        if len(tri) == 0 or self.a.shape[1] == 0:
+            return out
+        qa, qb, qc = (np.ascontiguousarray(tri[:, k].T) for k in range(3))
+        lo = np.minimum(np.minimum(qa, qb), qc)
+        hi = np.maximum(np.maximum(qa, qb), qc)
+        q1, q2 = qb - qa, qc - qa
+        normal = np.stack(_cross(q1, q2))
+        offset = _dot(normal, qa)
+
+        def keep_node(level, q, node):
+            # Boxes that overlap the triangle's box and meet its plane (separating axes).
+            node_lo, node_hi = self.levels[level][:2]
+            keep = ~out[q]
+            for k in range(3):
+                keep &= (node_lo[k][node] <= hi[k][q]) & (lo[k][q] <= node_hi[k][node])
+            q, node = q[keep], node[keep]
+            centre = [0.5 * (node_lo[k][node] + node_hi[k][node]) for k in range(3)]
+            reach = sum(np.abs(normal[k][q]) * (0.5 * (node_hi[k][node] - node_lo[k][node]))
+                        for k in range(3))
+            gap = np.abs(sum(normal[k][q] * centre[k] for k in range(3)) - offset[q])
+            keep[keep] = gap <= reach
+            return keep
+
+        def visit_faces(q, f):
+            # Only faces with corners on both sides of the triangle's plane can meet it.
+            side = [sum(normal[k][q] * corner[k][f] for k in range(3)) - offset[q]
+                    for corner in (self.a, self.b, self.c)]
+            both = (np.minimum(np.minimum(side[0], side[1]), side[2]) <= 0) & (
+                np.maximum(np.maximum(side[0], side[1]), side[2]) >= 0)
+            q, f = q[both], f[both]
+            hit = np.zeros(len(q), dtype=bool)
+            a = tuple(qa[k][q] for k in range(3))
+            e1, e2 = tuple(q1[k][q] for k in range(3)), tuple(q2[k][q] for k in range(3))
+            n12 = np.sqrt(_dot(e1, e1) * _dot(e2, e2))
+            for s, t in ((self.a, self.b), (self.b, self.c), (self.c, self.a)):
+                o = tuple(s[k][f] for k in range(3))
+                d = tuple(t[k][f] - o[k] for k in range(3))
+                hit |= _on_segment(_moller_trumbore(
+                    tuple(o[k] - a[k] for k in range(3)), d, e1, e2,
+                    n12 * np.sqrt(_dot(d, d))))
+            fa = tuple(self.a[k][f] for k in range(3))
+            f1, f2 = tuple(self.e1[k][f] for k in range(3)), tuple(self.e2[k][f] for k in range(3))
+            n12 = np.sqrt(_dot(f1, f1) * _dot(f2, f2))
+            for s, t in ((qa, qb), (qb, qc), (qc, qa)):
+                o = tuple(s[k][q] for k in range(3))
+                d = tuple(t[k][q] - o[k] for k in range(3))
+                hit |= _on_segment(_moller_trumbore(
+                    tuple(o[k] - fa[k] for k in range(3)), d, f1, f2,
+                    n12 * np.sqrt(_dot(d, d))))
+            out[q[hit]] = True
+
+        self.traverse(len(tri), keep_node, visit_faces)
+        return out
 
     def winding(self, points: np.ndarray, beta: float) -> np.ndarray:
         """Generalised winding number at (m, 3) points, dipole far field beyond beta radii."""
@@ -504,6 +567,12 @@ def _solid_angle(a, b, c) -> np.ndarray:
     det = _dot(a, _cross(b, c))
     den = la * lb * lc + _dot(a, b) * lc + _dot(b, c) * la + _dot(c, a) * lb
     return 2.0 * np.arctan2(det, den)
+
+
+def _on_segment(t: np.ndarray) -> np.ndarray:
+    """Whether Möller–Trumbore parameters (NaN for a miss) lie on the segment ``t ∈ [0, 1]``."""
+    with np.errstate(invalid="ignore"):
+        return (t >= 0.0) & (t <= 1.0)
 
 
 def _moller_trumbore(tvec, d, e1, e2, scale, front: bool = False) -> np.ndarray:

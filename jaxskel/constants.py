@@ -62,9 +62,6 @@ WH_CAP = 1e4
 TWIG_RELATIVE = 1.6
 #: Nodes closer than this fraction of their radius are merged.
 MERGE_RELATIVE = 0.25
-#: Solid-aware surgery (simplify.collapse): a sample of a loop's spanning triangle is evidence of
-#: a hole only if it lies outside the solid by this many mean edge lengths along every axis.
-HOLE_CLEARANCE = 0.25
 #: A cloud's triangulation D is trusted as a solid for centring and containment when this fraction
 #: of its points pass the inward/outward check of pipeline._solid_tree.
 CLOUD_SOLID_AGREEMENT = 0.95

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import jax
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from . import constants as C
@@ -107,34 +109,26 @@ def _solid_tree(graph: MeshGraph, info: dict):
     return tree if agree >= C.CLOUD_SOLID_AGREEMENT else None
 
 
-def _inside_or_near(graph: MeshGraph):
-    """Inside test of a closed graph's solid for the surgery, on (P, 3) normalised points: a
-    point counts as outside only if it and its six neighbours ``±HOLE_CLEARANCE`` mean edge
-    lengths away along the axes are all outside.
+def _has_handles(graph: MeshGraph) -> bool:
+    """Whether a closed graph's surface has genus above 0: by its Euler characteristic
+    ``V - E + F`` against twice its number of components."""
+    f = graph.faces
+    sides = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    edges = len(np.unique(sides[:, 0] * graph.n + sides[:, 1]))
+    used = np.unique(f)
+    join = sp.coo_matrix((np.ones(len(sides)), (sides[:, 0], sides[:, 1])),
+                         shape=(graph.n, graph.n))
+    _, label = connected_components(join, directed=False)
+    components = len(np.unique(label[used]))
+    return 2 * components - (len(used) - edges + len(f)) > 0
 
-    The surgery's samples are built from vertex positions (an edge midpoint, the centroids of
-    patches of a flat face), so many lie exactly on the surface, where the winding number's
-    threshold answers by rounding and would differ between a model and its rigid motion. With
-    the clearance they count as inside, as they should: a hole is evidence only some distance
-    out.
-    """
-    # The tree is built in the model's principal frame, so a model and its rigid motion get
-    # the same tree and the same far-field approximations of the winding number.
-    axes, f = graph.axes, graph.faces
-    v = graph.positions @ axes
-    tree = FaceTree(v, f)
-    offsets = np.concatenate([np.eye(3), -np.eye(3)]) * (C.HOLE_CLEARANCE * _mean_edge(graph))
 
-    def inside(points: np.ndarray) -> np.ndarray:
-        points = np.asarray(points, dtype=np.float64) @ axes
-        ok = tree.inside(points)
-        out = np.flatnonzero(~ok)
-        if out.size:
-            probe = (points[out, None, :] + offsets[None]).reshape(-1, 3)
-            ok[out] = tree.inside(probe).reshape(-1, 6).any(axis=1)
-        return ok
-
-    return inside
+def _surgery_solid(graph: MeshGraph) -> tuple[np.ndarray, FaceTree]:
+    """The original positions and the face tree the solid-aware surgery asks, both in the
+    model's principal frame, so that a model and its rigid motion get the same tree and the same
+    far-field approximations of the winding number."""
+    v = graph.positions @ graph.axes
+    return v, FaceTree(v, graph.faces)
 
 
 def _cross_spread(contracted: np.ndarray, node_of: np.ndarray, k: int) -> np.ndarray:
@@ -255,12 +249,14 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray, *, sdf=N
     else:
         interior, sheet_face = np.zeros(graph.n, bool), np.zeros(len(f), bool)
     solid = {}
-    if graph.report.get("closed"):
-        # A closed mesh bounds a solid: only loops that bound a disc inside it may die.
-        solid = dict(original=graph.positions, inside=_inside_or_near(graph))
+    if graph.report.get("closed") and _has_handles(graph):
+        # A closed mesh bounds a solid: only loops that bound a disc inside it may die. (A
+        # solid without handles has no loop to keep, and its surgery is Au et al.'s.)
+        original, tree = _surgery_solid(graph)
+        solid = dict(original=original, solid=tree)
     col = collapse(contracted, f[~sheet_face], **solid)
     info = {"collapse_rounds": int(col.rounds), "nodes_collapsed": len(col.nodes),
-            "collapse_forced": int(col.forced)}
+            "collapse_removed": int(col.removed), "collapse_opened": int(col.opened)}
     if interior.any():
         # Curve nodes whose vertices contracted onto the sheet (its rim, where the two sides of
         # the wall meet) join it; left to the surgery, the rim's open strip of faces would

@@ -38,28 +38,38 @@ tube from a hole in a contracted *plate* (a thick plate contracts to a shrunken 
 curves): both end as short non-face 3-cycles. What tells them apart is the solid the surface
 bounds: a tube's meridian bounds a disc inside it, a loop around a hole does not, and the curve
 skeleton should keep exactly the loops that bound no disc inside the solid (it is to have the
-solid's first Betti number, the genus). Given the positions before contraction and an inside
-test of the solid (``collapse(..., original=..., inside=...)``), each 3-cycle (i, j, k) that is
-not a face is tested on the flat triangle spanned by the original centroids of the vertices
-collapsed into i, j and k: its centroid and its three edge midpoints. The fraction of those
-samples outside the solid is the cycle's *hole score*, and a collapse may kill the cycle only if
-the score is 0. A forbidden collapse is not proposed; the vertex proposes its cheapest allowed
-one, or none. Should a round have no allowed collapse while triangles are left (every edge kills
-a loop that looks like a hole), that round makes the single cheapest collapse among the edges of
-the smallest worst score, so every round collapses something and collapsing always ends with no
-triangle; the loops such a round kills are lost.
+solid's first Betti number, the genus). Given the positions before contraction and the solid
+(``collapse(..., original=..., solid=...)``), each 3-cycle (i, j, k) that is not a face is
+*realised* before contraction as the closed 9-gon c_i, u, v, c_j, u', v', c_k, u'', v'', where
+c_i is the original centroid of the vertices collapsed into i and (u, v) the original edge, u in
+i and v in j, that joins the two nodes (of those that do, the one whose midpoint is nearest the
+midpoint of c_i and c_j). The polygon follows the surface between the nodes, so it winds around
+a hole whenever the cycle does, even where straight chords between centroids would pass beside
+it. The cycle *spans a disc* when the fan of triangles from the polygon's centre lies inside the
+solid and the surface crosses none of them (:func:`_spans_disc`); a collapse may kill the
+cycle only then. A forbidden collapse is not proposed; the vertex proposes its cheapest allowed
+one, or none.
+
+Should a round have no allowed collapse while triangles are left (every edge would kill a loop
+that spans no disc), the round removes triangles without merging vertices, by *elementary
+collapses* that keep the complex's homotopy type: every triangle with a free edge (one in no
+other triangle) goes, together with its longest free edge. Loops that ran along a removed edge
+now run around the other two sides. Only a closed pocket of triangles has no free edge; then its
+smallest triangle goes alone, which removes the 2-cycle of the pocket and no loop. So collapsing
+always ends with no triangle, and no loop that spans no disc dies. (Departure from Au et al.,
+whose surgery only collapses edges.)
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from .errors import InputError
 
-__all__ = ["Collapse", "collapse", "refine_embedding"]
+__all__ = ["Collapse", "Solid", "collapse", "refine_embedding"]
 
 # --- tolerances ------------------------------------------------------------------------------
 #: Edges shorter than this (in units of the mean edge length of the input) have no direction and
@@ -69,9 +79,15 @@ ZERO_EDGE_RELATIVE = 1e-12
 #: proposals that are cheaper than every undecided proposal sharing a vertex with them; on the
 #: test meshes the set stops growing after 3-4 passes.
 MAX_PASSES = 8
-#: Solid-aware link condition: barycentric coordinates of the samples of a non-face 3-cycle's
-#: spanning triangle (centroid and edge midpoints) that the inside test sees.
-LOOP_SAMPLES = np.array([[1 / 3, 1 / 3, 1 / 3], [0.5, 0.5, 0], [0, 0.5, 0.5], [0.5, 0, 0.5]])
+#: Solid-aware link condition: the fan of a cycle's realising polygon is scaled by this factor
+#: about the polygon's centre before the crossing test, so that the polygon's corners on the
+#: surface (the ends of the joining edges) do not touch it. Loops kept on tendocat's genus-65
+#: filigree at 0.9 / 0.97 / 0.99 / 0.999: 63 / 63 / 64 / 64.
+LOOP_SHRINK = 0.99
+#: The centre of a fan that meets no surface counts as inside the solid where |winding number|
+#: exceeds this level: a point on the surface (winding 1/2) counts as inside, so a fan lying in
+#: a flat face does not hinge on rounding.
+INSIDE_LEVEL = 0.25
 
 _NONE = np.iinfo(np.int64).max
 # Keys pack up to four indices below 2⁶³ (pairs of collapses times 16 in _select).
@@ -95,16 +111,30 @@ class Collapse:
         sorted lexicographically.
     rounds : int
         Number of collapse rounds performed.
-    forced : int
-        Rounds in which every remaining collapse killed a loop that the inside test saw as a
-        hole, so that one such loop was lost (0 without an inside test).
+    removed : int
+        Triangles removed by elementary collapses with one of their free edges, in rounds where
+        every collapse would have killed a loop that spans no disc (0 without a solid).
+    opened : int
+        Triangles of closed pockets removed alone in such rounds.
     """
 
     node_of_vertex: np.ndarray
     nodes: np.ndarray
     edges: np.ndarray
     rounds: int
-    forced: int = 0
+    removed: int = 0
+    opened: int = 0
+
+
+class Solid(Protocol):
+    """The solid a closed mesh bounded before contraction, as the surgery asks about it
+    (:class:`jaxskel.bvh.FaceTree` is one)."""
+
+    def inside(self, points: np.ndarray, level: float = 0.5) -> np.ndarray:
+        """(P,) bool for (P, 3) points: |winding number| above ``level``."""
+
+    def crosses(self, triangles: np.ndarray) -> np.ndarray:
+        """(T,) bool for (T, 3, 3) triangles: whether the surface meets each of them."""
 
 
 def collapse(
@@ -114,7 +144,7 @@ def collapse(
     shape_weight: float = 1.0,
     sampling_weight: float = 0.1,
     original: np.ndarray | None = None,
-    inside: Callable[[np.ndarray], np.ndarray] | None = None,
+    solid: Solid | None = None,
 ) -> Collapse:
     """Collapse a contracted triangle mesh into a curve skeleton (Au et al. 2008 §4.1).
 
@@ -152,20 +182,21 @@ def collapse(
     sampling_weight : float, optional
         ``w_b``, weight of the sampling cost (Au et al.: 0.1).
     original : (n, 3) float, optional
-        Vertex positions before contraction, same indexing as ``contracted``, in any unit that
-        ``inside`` takes. Given together with ``inside``.
-    inside : callable, optional
-        ``inside(points (P, 3)) -> (P,) bool``: whether points, in the units of ``original``, lie
-        inside the solid the mesh bounded before contraction. With it, a collapse may kill a
-        3-cycle that is not a face only if the triangle spanned by the original centroids of its
-        three nodes lies inside the solid (see the module docstring): the holes of a plate that
-        contracted to a sheet survive as skeleton loops, the meridians of tubes do not. Without
-        it, which 3-cycles die is left to the cost (Au et al.).
+        Vertex positions before contraction, same indexing as ``contracted``, in the frame and
+        units of ``solid``. Given together with ``solid``.
+    solid : Solid, optional
+        The solid the mesh bounded before contraction, such as a
+        :class:`~jaxskel.bvh.FaceTree` of the original surface. With it, a collapse may kill a
+        3-cycle that is not a face only if the cycle, realised on the original surface, spans a
+        disc inside the solid (see the module docstring): the holes of a plate that contracted
+        to a sheet survive as skeleton loops, the meridians of tubes do not. Without it, which
+        3-cycles die is left to the cost (Au et al.).
 
     Returns
     -------
     Collapse
-        ``node_of_vertex`` (n,), ``nodes`` (K, 3), ``edges`` (E, 2) and ``rounds``.
+        ``node_of_vertex`` (n,), ``nodes`` (K, 3), ``edges`` (E, 2), ``rounds`` and the
+        counts of elementary collapses.
 
     Raises
     ------
@@ -185,9 +216,9 @@ def collapse(
     (array([[0, 1]]), array([0., 3.]), array([0, 1, 1, 1]))
     """
     pos, tri = _validate(contracted, faces, shape_weight, sampling_weight)
-    if (original is None) != (inside is None):
-        raise InputError("collapse(original=..., inside=...): pass both or neither; the inside "
-                         "test sees the original positions.")
+    if (original is None) != (solid is None):
+        raise InputError("collapse(original=..., solid=...): pass both or neither; the solid "
+                         "is asked about the original positions.")
     if original is not None:
         original = np.asarray(original, dtype=np.float64)
         if original.shape != pos.shape or not np.all(np.isfinite(original)):
@@ -195,8 +226,7 @@ def collapse(
                 f"collapse(original=...) must be finite with the shape of contracted {pos.shape}, "
                 f"got {original.shape}; pass the positions before contraction, same indexing."
             )
-    surgery = _Surgery(pos, tri, (float(shape_weight), float(sampling_weight)), original,
-                       inside)
+    surgery = _Surgery(pos, tri, (float(shape_weight), float(sampling_weight)), original, solid)
     while surgery.faces.shape[1]:
         surgery.step()
     return surgery.result()
@@ -285,9 +315,11 @@ class _Surgery:
     ``a·m + b`` (a < b) of their edges; ``pure`` the sorted keys of the edges in no triangle;
     ``xyz`` (3, m) positions in units of the input's mean edge length; ``quadric`` (10, m);
     ``ids`` (m,) the input index of each working vertex; ``parent`` (n,) the input vertex each
-    input vertex was merged into (itself if none); ``inside`` the solid's inside test, or None,
-    and then ``centre`` (3, m) the sums of the original positions of the input vertices merged
-    into each working vertex and ``count`` (m,) their number.
+    input vertex was merged into (itself if none); ``solid`` the solid, or None, and then
+    ``original`` (n, 3) the input positions before contraction, ``centre`` (3, m) the sums of
+    the original positions of the input vertices merged into each working vertex, ``count``
+    (m,) their number, ``owner`` (n,) the working vertex of each input vertex and ``joins``
+    (2, J) the input's edges (the candidates for the edge that realises a skeleton edge).
     """
 
     def __init__(
@@ -296,15 +328,12 @@ class _Surgery:
         tri: np.ndarray,
         weights: tuple[float, float],
         original: np.ndarray | None = None,
-        inside: Callable[[np.ndarray], np.ndarray] | None = None,
+        solid: Solid | None = None,
     ):
         n = pos.shape[0]
         self.pos, self.weights, self.rounds, self.m = pos, weights, 0, n
-        self.forced = 0
-        self.inside = inside
-        if inside is not None:
-            self.centre = np.ascontiguousarray(original.T)
-            self.count = np.ones(n)
+        self.removed = self.opened = 0
+        self.solid, self.judged = solid, None
         self.ids = np.arange(n, dtype=np.int64)
         self.parent = np.arange(n, dtype=np.int64)
         # Faces are kept as three sorted index rows (lo, mid, hi) so that row operations are
@@ -316,6 +345,13 @@ class _Surgery:
         self.face_keys = _unique_sorted(_face_edge_keys(self.faces, n))
         # Edges in no face ("pure" edges) are final skeleton edges, up to renumbering.
         self.pure = _minus(_unique_sorted(pure[(pure // n) != (pure % n)]), self.face_keys)
+        if solid is not None:
+            self.original = original
+            self.centre = np.ascontiguousarray(original.T)
+            self.count = np.ones(n)
+            self.owner = np.arange(n, dtype=np.int64)
+            joins = np.concatenate([self.face_keys, self.pure])
+            self.joins = np.stack([joins // max(n, 1), joins % max(n, 1)])
 
         # Work in units of the mean edge length, about the centroid, so that costs compare at
         # single precision whatever the input's units and placement. (The initial quadrics
@@ -331,19 +367,18 @@ class _Surgery:
         return np.stack([keys // max(self.m, 1), keys % max(self.m, 1)], axis=1)
 
     def step(self) -> tuple[np.ndarray, np.ndarray]:
-        """Run one round; return its collapses (sources, targets) in the old working indices."""
+        """Run one round; return its collapses (sources, targets) in the old working indices,
+        none if no collapse was allowed and the round made elementary collapses instead."""
         self.rounds += 1
-        score = None
-        if self.inside is not None:
-            score = _hole_score(self.centre / self.count, self.inside, self.faces,
-                                self.face_keys, self.pure, self.m)
-        src, dst, forced = _select(
-            self.xyz, self.quadric, self.face_keys, self.pure, self.m, self.weights, score
-        )
-        self.forced += forced
+        allowed = None if self.solid is None else ~self._kills_a_loop()
+        src, dst = _select(self.xyz, self.quadric, self.face_keys, self.pure, self.m,
+                           self.weights, allowed)
+        if src.size == 0:
+            self._elementary()
+            return src, dst
         self.parent[self.ids[src]] = self.ids[dst]
         _merge_quadrics(self.quadric, src, dst, self.xyz[:, dst] - self.xyz[:, src])
-        self.faces, self.face_keys, self.pure, self.m = _apply(
+        self.faces, self.face_keys, self.pure, self.m, relabel = _apply(
             self.faces, self.pure, src, dst, self.m
         )
         keep = np.ones(self.ids.shape[0], dtype=bool)
@@ -351,13 +386,101 @@ class _Surgery:
         self.ids = self.ids[keep]
         self.xyz = np.compress(keep, self.xyz, axis=1)
         self.quadric = np.compress(keep, self.quadric, axis=1)
-        if self.inside is not None:
+        if self.solid is not None:
             # A round's collapses share no vertex, so each target takes one source.
             self.centre[:, dst] += self.centre[:, src]
             self.count[dst] += self.count[src]
             self.centre = np.compress(keep, self.centre, axis=1)
             self.count = self.count[keep]
+            self.owner = relabel[self.owner]
         return src, dst
+
+    def _kills_a_loop(self) -> np.ndarray:
+        """(len(face_keys),) bool: whether collapsing each face edge, either way, kills a
+        3-cycle that is not a face and spans no disc inside the solid."""
+        m, fkeys = self.m, self.face_keys
+        keys = np.sort(np.concatenate([fkeys, self.pure]))
+        c = _sorted_faces(_three_cycles(keys, m))
+        # Triangles compare by (index of their edge (lo, mid), hi): keys below 3m·m < 2⁶³.
+        face = np.sort(np.searchsorted(keys, self.faces[0] * m + self.faces[1]) * m
+                       + self.faces[2])
+        want = np.searchsorted(keys, c[0] * m + c[1]) * m + c[2]
+        c = c[:, np.isin(want, face, assume_unique=True, invert=True)]
+        kills = np.zeros(fkeys.size, dtype=bool)
+        if not (fkeys.size and c.size):
+            return kills
+        # Cycles already judged since the last collapse keep their verdict: their nodes, and so
+        # their realisations, have not changed (elementary rounds only remove triangles).
+        hole = np.zeros(c.shape[1], dtype=bool)
+        fresh = np.ones(c.shape[1], dtype=bool)
+        if self.judged is not None and self.judged[0] == self.m:
+            at = _find_columns(self.judged[1], c)
+            fresh = at < 0
+            hole[~fresh] = self.judged[2][at[~fresh]]
+        if fresh.any():
+            hole[fresh] = ~_spans_disc(self._realise(c[:, fresh]), self.solid)
+        self.judged = (self.m, c, hole)
+        edge = np.concatenate([c[0] * m + c[1], c[1] * m + c[2], c[0] * m + c[2]])
+        at = np.minimum(np.searchsorted(fkeys, edge), fkeys.size - 1)
+        hit = (fkeys[at] == edge) & np.tile(hole, 3)
+        kills[at[hit]] = True
+        return kills
+
+    def _realise(self, c: np.ndarray) -> np.ndarray:
+        """(T, 9, 3) polygons that realise the 3-cycles ``c`` (3, T) on the original surface:
+        per side (p, q) of the cycle, the centroid of p and the two ends of the input edge that
+        joins p to q (see the module docstring)."""
+        m = self.m
+        centroid = (self.centre / self.count).T
+        a, b = self.owner[self.joins]
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        key = lo * m + hi
+        sides = [(c[0], c[1]), (c[1], c[2]), (c[2], c[0])]
+        want = _unique_sorted(np.concatenate([np.minimum(p, q) * m + np.maximum(p, q)
+                                              for p, q in sides]))
+        pos = np.searchsorted(want, key)
+        use = np.flatnonzero(want[np.minimum(pos, want.size - 1)] == key)
+        x = self.original
+        mid = 0.5 * (x[self.joins[0, use]] + x[self.joins[1, use]])
+        gap = mid - 0.5 * (centroid[lo[use]] + centroid[hi[use]])
+        # Of the input edges joining the same two nodes, the one nearest their centroids'
+        # midpoint (a geometric choice, so the input's vertex order does not matter).
+        order = np.lexsort((np.einsum("ij,ij->i", gap, gap), key[use]))
+        first = order[np.concatenate([[True], key[use][order][1:] != key[use][order][:-1]])]
+        rep_key, rep = key[use][first], use[first]
+        polygon = []
+        for p, q in sides:
+            e = rep[np.searchsorted(rep_key, np.minimum(p, q) * m + np.maximum(p, q))]
+            u, v = self.joins[0, e], self.joins[1, e]
+            swap = self.owner[u] != p
+            u, v = np.where(swap, v, u), np.where(swap, u, v)
+            polygon += [centroid[p], x[u], x[v]]
+        return np.stack(polygon, axis=1)
+
+    def _elementary(self) -> None:
+        """Remove triangles without merging vertices (every collapse would kill a loop): each
+        triangle with a free edge goes with its longest free edge; if there is none, the
+        smallest triangle goes alone (see the module docstring)."""
+        t, m = self.faces, self.m
+        side = np.stack([t[0] * m + t[1], t[1] * m + t[2], t[0] * m + t[2]])  # (3, F)
+        _, inverse, count = np.unique(side, return_inverse=True, return_counts=True)
+        free = count[inverse.reshape(side.shape)] == 1
+        ends = ((t[0], t[1]), (t[1], t[2]), (t[0], t[2]))
+        length = np.stack([np.linalg.norm(self.xyz[:, i] - self.xyz[:, j], axis=0)
+                           for i, j in ends])
+        gone = free.any(axis=0)
+        if gone.any():
+            longest = np.argmax(np.where(free, length, -1.0), axis=0)
+            cut = np.sort(side[longest[gone], np.flatnonzero(gone)])
+            self.removed += int(gone.sum())
+        else:
+            gone = np.arange(t.shape[1]) == np.argmin(length.sum(axis=0))
+            cut = np.zeros(0, dtype=np.int64)
+            self.opened += 1
+        edges = _minus(_unique_sorted(np.concatenate([self.face_keys, self.pure])), cut)
+        self.faces = t[:, ~gone]
+        self.face_keys = _unique_sorted(_face_edge_keys(self.faces, m))
+        self.pure = _minus(edges, self.face_keys)
 
     def result(self) -> Collapse:
         """The skeleton as it stands (a pure graph once no face is left)."""
@@ -375,7 +498,8 @@ class _Surgery:
             nodes=self.pos[self.ids],
             edges=self.edges()[self.face_keys.shape[0] :],
             rounds=self.rounds,
-            forced=self.forced,
+            removed=self.removed,
+            opened=self.opened,
         )
 
 
@@ -563,32 +687,44 @@ def _three_cycles(keys: np.ndarray, m: int) -> np.ndarray:
     return np.stack([u[first[hit]], p[hit], q[hit]])
 
 
-def _hole_score(centre, inside, faces, fkeys, pure, m):
-    """Worst loop killed by collapsing each face edge: (len(fkeys),) float64 in [0, 1].
+def _find_columns(table: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """(B,) index of each column of ``query`` (3, B) among the columns of ``table`` (3, A)
+    (which has no repeats), -1 where absent."""
+    both = np.concatenate([table, query], axis=1)
+    order = np.lexsort(both[::-1])
+    same = np.all(both[:, order[1:]] == both[:, order[:-1]], axis=0)
+    out = np.full(query.shape[1], -1, dtype=np.int64)
+    first, second = order[:-1][same], order[1:][same]
+    # A repeat pairs one table column with one query column (neither side repeats itself).
+    lo, hi = np.minimum(first, second), np.maximum(first, second)
+    out[hi - table.shape[1]] = lo
+    return out
 
-    Collapsing the edge (i, j), either way, kills every 3-cycle (i, j, k) that is not a face.
-    The value is the largest hole score of those cycles (0 if there is none): the fraction of
-    the ``LOOP_SAMPLES`` of the triangle spanned by the cycle's ``centre`` (3, m) positions, by
-    working index, that ``inside`` finds outside the solid.
+
+def _spans_disc(polygon: np.ndarray, solid: Solid) -> np.ndarray:
+    """(T,) bool: whether each closed polygon (T, P, 3) spans a disc inside ``solid``: the fan
+    of triangles from its centre to its sides, scaled by ``LOOP_SHRINK`` about the centre,
+    meets no surface and lies inside.
+
+    A fan that meets no surface lies wholly inside or wholly outside, so its centre decides;
+    points on the surface count as inside, so a fan lying in a flat face is not decided by
+    rounding.
     """
-    keys = np.sort(np.concatenate([fkeys, pure]))
-    c = _sorted_faces(_three_cycles(keys, m))
-    # Triangles compare by (index of their edge (lo, mid), hi): keys below 3m·m < 2⁶³.
-    face = np.sort(np.searchsorted(keys, faces[0] * m + faces[1]) * m + faces[2])
-    want = np.searchsorted(keys, c[0] * m + c[1]) * m + c[2]
-    c = c[:, np.isin(want, face, assume_unique=True, invert=True)]
-    worst = np.zeros(fkeys.size)
-    if not (fkeys.size and c.size):
-        return worst
-    corners = np.take(centre, c, axis=1)  # (3 xyz, 3 corners, T)
-    samples = np.einsum("sc,xct->stx", LOOP_SAMPLES, corners).reshape(-1, 3)
-    outside = ~np.asarray(inside(samples), dtype=bool).reshape(len(LOOP_SAMPLES), -1)
-    score = outside.mean(axis=0)
-    edge = np.concatenate([c[0] * m + c[1], c[1] * m + c[2], c[0] * m + c[2]])
-    at = np.minimum(np.searchsorted(fkeys, edge), fkeys.size - 1)
-    hit = fkeys[at] == edge
-    np.maximum.at(worst, at[hit], np.tile(score, 3)[hit])
-    return worst
+    t, p = polygon.shape[:2]
+    centre = polygon.mean(axis=1, keepdims=True)
+    ring = centre + LOOP_SHRINK * (polygon - centre)
+    fan = np.stack([np.broadcast_to(centre, ring.shape), ring, np.roll(ring, -1, axis=1)],
+                   axis=2)  # (T, P, 3 corners, 3)
+    fan = fan.reshape(-1, 3, 3)
+    # Where a node is one vertex, its centroid is the end of both of its joining edges and
+    # some fan triangles are flat: they meet nothing, so they are not asked about.
+    area = np.cross(fan[:, 1] - fan[:, 0], fan[:, 2] - fan[:, 0])
+    flat = np.einsum("ij,ij->i", area, area) == 0.0
+    met = np.zeros(len(fan), dtype=bool)
+    met[~flat] = solid.crosses(fan[~flat])
+    spans = ~met.reshape(t, p).any(axis=1)
+    spans[spans] = solid.inside(centre[spans, 0], INSIDE_LEVEL)
+    return spans
 
 
 def _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, allowed=None):
@@ -625,9 +761,8 @@ def _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, allowed=None):
     return best
 
 
-def _select(xyz, quadric, fkeys, pure, m, weights, score=None):
-    """One round's collapses: (sources, targets) in working indices, and whether the round was
-    forced to kill a loop that looks like a hole.
+def _select(xyz, quadric, fkeys, pure, m, weights, allowed=None):
+    """One round's collapses: (sources, targets) in working indices, empty if none is allowed.
 
     Every vertex of a triangle proposes its cheapest collapse over the edges of its triangles.
     Proposals that share a vertex conflict; the accepted set is built greedily in order of
@@ -638,24 +773,16 @@ def _select(xyz, quadric, fkeys, pure, m, weights, score=None):
     accepted collapses that are the opposite sides of a chordless 4-cycle, the dearer one is
     dropped (see the module docstring for why).
 
-    ``score`` (len(fkeys),) float, if given, is the worst hole score of each face edge (see
-    :func:`_hole_score`); only edges of score 0 are proposed (the solid-aware link condition).
-    If that leaves no proposal, the round makes the one cheapest collapse among the edges of the
-    smallest score present, so that it still collapses something.
+    ``allowed`` (len(fkeys),) bool, if given, marks the face edges that may be collapsed (the
+    solid-aware link condition); only those are proposed.
     """
     fa, fb = fkeys // m, fkeys % m
     ea = np.concatenate([fa, pure // m])
     eb = np.concatenate([fb, pure % m])
-    allowed = None if score is None else score <= 0.0
     best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, allowed)
-    forced = bool(score is not None and fkeys.size and np.all(best == _NONE))
-    if forced:
-        # Stuck: every edge would kill a loop that looks like a hole. Lose as few as possible:
-        # only the cheapest collapse among the edges of the smallest score goes ahead.
-        best = _proposals(xyz, quadric, fa, fb, ea, eb, m, weights, score <= score.min())
-        best = np.where(np.arange(m) == np.argmin(best), best, _NONE)
-
     und = np.flatnonzero(best != _NONE)
+    if und.size == 0:
+        return und, und
     target = best[und] & _LOW32
     key = (best[und] >> 32 << 32) | und  # cost, then source index
     used = np.zeros(m, dtype=bool)
@@ -701,15 +828,15 @@ def _select(xyz, quadric, fkeys, pure, m, weights, score=None):
         keep = np.ones(count, dtype=bool)
         keep[np.where(key[c1] > key[c2], c1, c2)] = False
         src, dst = src[keep], dst[keep]
-    return src, dst, forced
+    return src, dst
 
 
 def _apply(t, pure, src, dst, m):
     """Apply the collapses ``src → dst`` at once and drop the sources from the working indices.
 
     Returns the new faces (sorted (3, F'), unique), their sorted unique edge keys, the sorted
-    unique keys of the edges in no face, and the new vertex count. Keys are ``a·m' + b`` with
-    a < b in the new working indices.
+    unique keys of the edges in no face, the new vertex count, and the new working index of
+    every old one (m,). Keys are ``a·m' + b`` with a < b in the new working indices.
     """
     keep = np.ones(m, dtype=bool)
     keep[src] = False
@@ -736,4 +863,4 @@ def _apply(t, pure, src, dst, m):
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     cand = _unique_sorted(np.concatenate([cand, (lo * m_new + hi)[lo != hi]]))
     cand = _minus(cand, fkeys)
-    return t, fkeys, cand, m_new
+    return t, fkeys, cand, m_new, relabel

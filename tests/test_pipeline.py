@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+import trimesh
 from scipy.spatial.transform import Rotation
 
 import jaxskel
@@ -143,6 +144,29 @@ def test_real_closed_meshes_keep_their_topology(rel, genus):
     assert quality.genus(g.faces, g.n) == genus
     assert s.cycle_rank == genus
     assert np.isfinite(s.nodes).all() and len(s.vertex_node) == len(g.input_vertices)
+
+
+def test_the_filigree_keeps_all_but_one_of_its_65_loops():
+    # Tendocat's filigree: 2,372 vertices around 65 holes, many of them a few edges across.
+    # The surgery keeps 64 (30 when a 3-cycle was judged by the triangle of its nodes'
+    # centroids; CGAL keeps 38). The loop still lost dies when a node joins another across
+    # both sides of a hole (see the README).
+    path = data_file("meshes/tendocat/189_filigree-low.off")
+    g = jaxskel.load(path)
+    assert quality.genus(g.faces, g.n) == 65
+    s = jaxskel.skeletonize(g)
+    assert 64 <= s.cycle_rank <= 65
+    assert s.diagnostics["collapse_removed"] > 0
+
+
+def test_only_a_surface_with_handles_gets_the_solid_aware_surgery():
+    from jaxskel.pipeline import _has_handles
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    two = trimesh.util.concatenate([sphere, sphere.copy().apply_translation([3.0, 0, 0])])
+    assert not _has_handles(jaxskel.load(sphere))
+    assert not _has_handles(jaxskel.load(two, bridge=False))
+    plate = shapes.holed_plate(1, resolution=30)
+    assert _has_handles(jaxskel.load((plate.vertices, plate.faces)))
 
 
 def test_a_holed_plate_keeps_its_holes():

@@ -378,17 +378,18 @@ def holed_sheet(holes=3, spacing=0.05, seed=0):
     return vertices, faces
 
 
-def plate_inside(holes):
-    """Inside test of the 0.2-thick plate around `holed_sheet(holes)`: its rectangle, less the
-    hole discs."""
-    centres = hole_centres(holes)
-
-    def inside(p):
-        in_box = (p[:, 0] >= 0) & (p[:, 0] <= 3) & (p[:, 1] >= 0) & (p[:, 1] <= 1)
-        hole = np.linalg.norm(p[:, None, :2] - centres[None], axis=2).min(axis=1) < 0.25
-        return in_box & ~hole & (np.abs(p[:, 2]) < 0.1)
-
-    return inside
+def plate(holes):
+    """The 0.2-thick plate around `holed_sheet(holes)` as a closed mesh: the sheet moved up and
+    down by 0.1, joined along its boundary (outline and hole rims) by walls."""
+    vertices, faces = holed_sheet(holes)
+    n = len(vertices)
+    sides = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), 1)
+    edge, count = np.unique(sides, axis=0, return_counts=True)
+    a, b = edge[count == 1].T
+    walls = np.concatenate([np.stack([a, b, b + n], 1), np.stack([a, b + n, a + n], 1)])
+    top, bottom = vertices + [0, 0, 0.1], vertices - [0, 0, 0.1]
+    closed = np.concatenate([faces, faces[:, ::-1] + n, walls])
+    return np.concatenate([top, bottom]), closed
 
 
 @pytest.mark.parametrize("holes", [1, 3])
@@ -405,8 +406,11 @@ def test_solid_aware_collapse_keeps_the_holes_of_a_plate(holes):
     pinched = vertices.copy()
     pinched[rim, :2] = near[rim] + 0.02 * (vertices[rim, :2] - near[rim])
     shrunk = (vertices - [1.5, 0.5, 0]) * [0.3, 0.3, 0.0]
+    solid_v, solid_f = plate(holes)
+    assert euler_characteristic(len(solid_v), solid_f) == 2 - 2 * holes  # genus = holes
+    solid = FaceTree(solid_v, solid_f)
     for contracted in (vertices, shrunk, pinched):
-        c = collapse(contracted, faces, original=vertices, inside=plate_inside(holes))
+        c = collapse(contracted, faces, original=vertices, solid=solid)
         check_valid(c, contracted)
         s = graph_summary(c)
         assert s["components"] == 1 and s["cycle_rank"] == holes
@@ -419,16 +423,47 @@ def test_solid_aware_collapse_keeps_the_holes_of_a_plate(holes):
 def test_solid_aware_collapse_still_kills_tube_meridians(mesh):
     orig, con, faces = mesh
     genus = 3 if con.shape[0] > 64 * 16 else 1
-    c = collapse(con, faces, original=orig, inside=FaceTree(orig, faces).inside)
+    c = collapse(con, faces, original=orig, solid=FaceTree(orig, faces))
     check_valid(c, con)
     s = graph_summary(c)
     assert s["components"] == 1 and s["cycle_rank"] == genus
 
 
+class _NoDiscs:
+    """A solid in which no loop bounds a disc: every collapse that kills a 3-cycle is refused."""
+
+    def inside(self, points, level=0.5):
+        return np.zeros(len(points), dtype=bool)
+
+    def crosses(self, triangles):
+        return np.ones(len(triangles), dtype=bool)
+
+
+@pytest.mark.parametrize(
+    "mesh, b1", [(torus(24, 8), 2), (cylinder(12, 8), 0), (torus_chain(2), 4)],
+    ids=["torus", "capped-cylinder", "chain2"],
+)
+def test_refused_collapses_give_way_to_elementary_collapses_that_keep_every_loop(mesh, b1):
+    # With no loop allowed to die, the surgery gets stuck with triangles left; it then removes
+    # triangles with a free edge, or opens a closed pocket, neither of which changes the first
+    # Betti number. So the skeleton keeps all 2g loops of the surface (a meridian and a
+    # longitude per handle), and the sphere-like cylinder none.
+    orig, con, faces = mesh
+    assert euler_characteristic(len(orig), faces) == 2 - b1
+    c = collapse(con, faces, original=orig, solid=_NoDiscs())
+    check_valid(c, con)
+    s = graph_summary(c)
+    assert s["components"] == 1 and s["cycle_rank"] == b1
+    if b1:
+        # Stuck at some point: a closed surface is one pocket until a triangle is opened.
+        assert c.removed > 0 and c.opened >= 1
+
+
 def test_solid_aware_collapse_rejects_bad_arguments():
     tri = np.array([[0, 1, 2]])
     with pytest.raises(InputError, match="original"):
-        collapse(np.zeros((3, 3)), tri, original=np.zeros((2, 3)), inside=lambda p: p[:, 0] > 0)
+        collapse(np.zeros((3, 3)), tri, original=np.zeros((2, 3)),
+                 solid=FaceTree(np.eye(3), tri))
     with pytest.raises(InputError, match="both or neither"):
         collapse(np.zeros((3, 3)), tri, original=np.zeros((3, 3)))
 
