@@ -46,9 +46,17 @@ i and v in j, that joins the two nodes (of those that do, the one whose midpoint
 midpoint of c_i and c_j). The polygon follows the surface between the nodes, so it winds around
 a hole whenever the cycle does, even where straight chords between centroids would pass beside
 it. The cycle *spans a disc* when the fan of triangles from the polygon's centre lies inside the
-solid and the surface crosses none of them (:func:`_spans_disc`); a collapse may kill the
-cycle only then. A forbidden collapse is not proposed; the vertex proposes its cheapest allowed
-one, or none.
+solid and the surface crosses none of them (:func:`_spans_disc`).
+
+The geometry is asked only where the surface's homology leaves the question open. A closed
+surface of genus g has 2g classes of loops over GF(2), and the skeleton is to keep g of them:
+the meridians die, the loops round the handles and holes stay. Every input vertex carries a
+potential, the class of a path inside its node from the node's root (:mod:`jaxskel.homology`
+labels the edges), so each 3-cycle has a class: the labels of its joining edges plus the
+potentials at their ends. A cycle whose class is 0, or a sum of classes that died before,
+bounds in what is left and may always die; once g independent classes have died, no other
+may; until then a cycle of a new class may die only if it spans a disc. A forbidden collapse is
+not proposed; the vertex proposes its cheapest allowed one, or none.
 
 Should a round have no allowed collapse while triangles are left (every edge would kill a loop
 that spans no disc), the round removes triangles without merging vertices, by *elementary
@@ -68,6 +76,7 @@ from typing import Protocol
 import numpy as np
 
 from .errors import InputError
+from .homology import Span, surface_cocycles
 
 __all__ = ["Collapse", "Solid", "collapse", "refine_embedding"]
 
@@ -318,8 +327,12 @@ class _Surgery:
     input vertex was merged into (itself if none); ``solid`` the solid, or None, and then
     ``original`` (n, 3) the input positions before contraction, ``centre`` (3, m) the sums of
     the original positions of the input vertices merged into each working vertex, ``count``
-    (m,) their number, ``owner`` (n,) the working vertex of each input vertex and ``joins``
-    (2, J) the input's edges (the candidates for the edge that realises a skeleton edge).
+    (m,) their number, ``owner`` (n,) the working vertex of each input vertex, ``joins``
+    (2, J) the input's edges (the candidates for the edge that realises a skeleton edge) and
+    ``live`` (J,) whether each still realises one (not an edge removed by an elementary
+    collapse); with the surface's homology, ``cocycles``, ``phi`` (n, W) the class of a path
+    inside its node from the node's root to each input vertex, and ``killed`` the span of the
+    classes killed so far.
     """
 
     def __init__(
@@ -352,6 +365,15 @@ class _Surgery:
             self.owner = np.arange(n, dtype=np.int64)
             joins = np.concatenate([self.face_keys, self.pure])
             self.joins = np.stack([joins // max(n, 1), joins % max(n, 1)])
+            self.live = np.ones(joins.size, dtype=bool)
+            # The surface's homology (None if the faces do not close up): classes of loops,
+            # the potentials that carry them inside each node, and the span of the classes
+            # killed so far, which is to end as the g meridian classes.
+            self.cocycles = surface_cocycles(n, tri)
+            if self.cocycles is not None:
+                self.phi = np.zeros((n, self.cocycles.labels.shape[1]), dtype=np.uint64)
+                self.killed = Span(self.cocycles.labels.shape[1])
+            self.cycles = None
 
         # Work in units of the mean edge length, about the centroid, so that costs compare at
         # single precision whatever the input's units and placement. (The initial quadrics
@@ -376,6 +398,8 @@ class _Surgery:
         if src.size == 0:
             self._elementary()
             return src, dst
+        if self.solid is not None and self.cocycles is not None:
+            self._record_kills(src, dst)
         self.parent[self.ids[src]] = self.ids[dst]
         _merge_quadrics(self.quadric, src, dst, self.xyz[:, dst] - self.xyz[:, src])
         self.faces, self.face_keys, self.pure, self.m, relabel = _apply(
@@ -397,7 +421,12 @@ class _Surgery:
 
     def _kills_a_loop(self) -> np.ndarray:
         """(len(face_keys),) bool: whether collapsing each face edge, either way, kills a
-        3-cycle that is not a face and spans no disc inside the solid."""
+        3-cycle that is not a face and may not die.
+
+        With the surface's homology, a cycle whose class is 0 or a sum of classes killed
+        before may always die (it bounds in what is left); once g independent classes have
+        died, no other may. Until then a cycle of a new class may die only if it spans a disc
+        inside the solid."""
         m, fkeys = self.m, self.face_keys
         keys = np.sort(np.concatenate([fkeys, self.pure]))
         c = _sorted_faces(_three_cycles(keys, m))
@@ -407,29 +436,40 @@ class _Surgery:
         want = np.searchsorted(keys, c[0] * m + c[1]) * m + c[2]
         c = c[:, np.isin(want, face, assume_unique=True, invert=True)]
         kills = np.zeros(fkeys.size, dtype=bool)
+        self.cycles = None
         if not (fkeys.size and c.size):
             return kills
+        joined = self._joining(c)
+        ask = np.ones(c.shape[1], dtype=bool)
+        hole = np.zeros(c.shape[1], dtype=bool)
+        if self.cocycles is not None:
+            new = self.killed.reduce(self._classes(joined))
+            self.cycles = (c, new)
+            ask = new.any(axis=1)
+            if self.killed.rank >= self.cocycles.rank // 2:
+                hole, ask = ask, np.zeros_like(ask)
         # Cycles already judged since the last collapse keep their verdict: their nodes, and so
         # their realisations, have not changed (elementary rounds only remove triangles).
-        hole = np.zeros(c.shape[1], dtype=bool)
-        fresh = np.ones(c.shape[1], dtype=bool)
+        fresh = ask.copy()
         if self.judged is not None and self.judged[0] == self.m:
             at = _find_columns(self.judged[1], c)
-            fresh = at < 0
-            hole[~fresh] = self.judged[2][at[~fresh]]
+            seen = ask & (at >= 0)
+            hole[seen] = self.judged[2][at[seen]]
+            fresh &= at < 0
         if fresh.any():
-            hole[fresh] = ~_spans_disc(self._realise(c[:, fresh]), self.solid)
-        self.judged = (self.m, c, hole)
+            polygon = self._realise(c[:, fresh], [(u[fresh], v[fresh]) for u, v in joined])
+            hole[fresh] = ~_spans_disc(polygon, self.solid)
+        self.judged = (self.m, c[:, ask], hole[ask])
         edge = np.concatenate([c[0] * m + c[1], c[1] * m + c[2], c[0] * m + c[2]])
         at = np.minimum(np.searchsorted(fkeys, edge), fkeys.size - 1)
         hit = (fkeys[at] == edge) & np.tile(hole, 3)
         kills[at[hit]] = True
         return kills
 
-    def _realise(self, c: np.ndarray) -> np.ndarray:
-        """(T, 9, 3) polygons that realise the 3-cycles ``c`` (3, T) on the original surface:
-        per side (p, q) of the cycle, the centroid of p and the two ends of the input edge that
-        joins p to q (see the module docstring)."""
+    def _joining(self, c: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per side (p, q) of the 3-cycles ``c`` (3, T): the input edge (u in p, v in q) that
+        joins the two nodes, of those that do the one whose midpoint is nearest the midpoint of
+        their centroids (a geometric choice, so the input's vertex order does not matter)."""
         m = self.m
         centroid = (self.centre / self.count).T
         a, b = self.owner[self.joins]
@@ -439,21 +479,68 @@ class _Surgery:
         want = _unique_sorted(np.concatenate([np.minimum(p, q) * m + np.maximum(p, q)
                                               for p, q in sides]))
         pos = np.searchsorted(want, key)
-        use = np.flatnonzero(want[np.minimum(pos, want.size - 1)] == key)
+        use = np.flatnonzero((want[np.minimum(pos, want.size - 1)] == key) & self.live)
         x = self.original
         mid = 0.5 * (x[self.joins[0, use]] + x[self.joins[1, use]])
         gap = mid - 0.5 * (centroid[lo[use]] + centroid[hi[use]])
-        # Of the input edges joining the same two nodes, the one nearest their centroids'
-        # midpoint (a geometric choice, so the input's vertex order does not matter).
         order = np.lexsort((np.einsum("ij,ij->i", gap, gap), key[use]))
         first = order[np.concatenate([[True], key[use][order][1:] != key[use][order][:-1]])]
         rep_key, rep = key[use][first], use[first]
-        polygon = []
+        out = []
         for p, q in sides:
             e = rep[np.searchsorted(rep_key, np.minimum(p, q) * m + np.maximum(p, q))]
             u, v = self.joins[0, e], self.joins[1, e]
             swap = self.owner[u] != p
-            u, v = np.where(swap, v, u), np.where(swap, u, v)
+            out.append((np.where(swap, v, u), np.where(swap, u, v)))
+        return out
+
+    def _classes(self, joined) -> np.ndarray:
+        """(T, W) homology classes of the 3-cycles whose joining edges are ``joined``: per side,
+        the edge's label and the potentials of its ends in their nodes."""
+        total = 0
+        for u, v in joined:
+            total = total ^ self.cocycles.of_edges(u, v) ^ self.phi[u] ^ self.phi[v]
+        return total
+
+    def _record_kills(self, src: np.ndarray, dst: np.ndarray) -> None:
+        """Before the collapses ``src → dst`` are applied: add the classes of the 3-cycles they
+        kill to the killed span, and carry every source node's potentials into its target
+        through one input edge that joins them."""
+        m = self.m
+        pair = _unique_sorted(np.minimum(src, dst) * m + np.maximum(src, dst))
+        if self.cycles is not None:
+            c, new = self.cycles
+            dead = np.zeros(c.shape[1], dtype=bool)
+            for p, q in ((c[0], c[1]), (c[1], c[2]), (c[0], c[2])):
+                dead |= np.isin(p * m + q, pair)
+            dead &= new.any(axis=1)
+            if dead.any():
+                self.killed.add(new[dead])
+        slot = np.full(m, -1, dtype=np.int64)
+        slot[src] = np.arange(src.size)
+        target = np.full(m, -1, dtype=np.int64)
+        target[dst] = np.arange(dst.size)
+        a, b = self.owner[self.joins]
+        ends = [(a, b, self.joins[0], self.joins[1]), (b, a, self.joins[1], self.joins[0])]
+        shift = np.zeros((src.size, self.phi.shape[1]), dtype=np.uint64)
+        for p, q, u, v in ends:
+            hit = np.flatnonzero((slot[p] >= 0) & (slot[p] == target[q]) & self.live)
+            k = slot[p[hit]]
+            first = np.unique(k, return_index=True)[1]
+            u, v = u[hit[first]], v[hit[first]]
+            shift[k[first]] = self.phi[u] ^ self.cocycles.of_edges(u, v) ^ self.phi[v]
+        moved = np.flatnonzero(slot[self.owner] >= 0)
+        self.phi[moved] ^= shift[slot[self.owner[moved]]]
+
+    def _realise(self, c: np.ndarray, joined) -> np.ndarray:
+        """(T, 9, 3) polygons that realise the 3-cycles ``c`` (3, T) on the original surface:
+        per side (p, q) of the cycle, the centroid of p and the two ends of the input edge
+        ``joined`` that joins p to q (see the module docstring)."""
+        centroid = (self.centre / self.count).T
+        x = self.original
+        polygon = []
+        for (p, _), (u, v) in zip(((c[0], c[1]), (c[1], c[2]), (c[2], c[0])), joined,
+                                  strict=True):
             polygon += [centroid[p], x[u], x[v]]
         return np.stack(polygon, axis=1)
 
@@ -478,6 +565,11 @@ class _Surgery:
             cut = np.zeros(0, dtype=np.int64)
             self.opened += 1
         edges = _minus(_unique_sorted(np.concatenate([self.face_keys, self.pure])), cut)
+        if self.solid is not None and cut.size:
+            # The input edges that realised a removed edge realise nothing any more: after
+            # later merges they could join two nodes along another way round.
+            a, b = self.owner[self.joins]
+            self.live &= ~np.isin(np.minimum(a, b) * m + np.maximum(a, b), cut)
         self.faces = t[:, ~gone]
         self.face_keys = _unique_sorted(_face_edge_keys(self.faces, m))
         self.pure = _minus(edges, self.face_keys)

@@ -146,17 +146,15 @@ def test_real_closed_meshes_keep_their_topology(rel, genus):
     assert np.isfinite(s.nodes).all() and len(s.vertex_node) == len(g.input_vertices)
 
 
-def test_the_filigree_keeps_all_but_one_of_its_65_loops():
+def test_the_filigree_keeps_its_65_loops():
     # Tendocat's filigree: 2,372 vertices around 65 holes, many of them a few edges across.
-    # The surgery keeps 64 (30 when a 3-cycle was judged by the triangle of its nodes'
-    # centroids; CGAL keeps 38). The loop still lost dies when a node joins another across
-    # both sides of a hole (see the README).
+    # Before the solid-aware surgery followed the surface's homology it kept 64 (30 when a
+    # 3-cycle was judged by the triangle of its nodes' centroids); CGAL keeps 38.
     path = data_file("meshes/tendocat/189_filigree-low.off")
     g = jaxskel.load(path)
     assert quality.genus(g.faces, g.n) == 65
     s = jaxskel.skeletonize(g)
-    assert 64 <= s.cycle_rank <= 65
-    assert s.diagnostics["collapse_removed"] > 0
+    assert s.cycle_rank == 65
 
 
 def test_only_a_surface_with_handles_gets_the_solid_aware_surgery():

@@ -459,6 +459,29 @@ def test_refused_collapses_give_way_to_elementary_collapses_that_keep_every_loop
         assert c.removed > 0 and c.opened >= 1
 
 
+class _AllDiscs:
+    """A solid in which every loop bounds a disc: the geometry never refuses a collapse."""
+
+    def inside(self, points, level=0.5):
+        return np.ones(len(points), dtype=bool)
+
+    def crosses(self, triangles):
+        return np.zeros(len(triangles), dtype=bool)
+
+
+@pytest.mark.parametrize("mesh, genus", [(torus(8, 6), 1), (torus(64, 16), 1),
+                                         (torus_chain(3), 3)], ids=["8x6", "64x16", "chain3"])
+def test_no_more_than_g_classes_die_whatever_the_geometry_allows(mesh, genus):
+    # The surface has 2g classes; once g independent ones have died (the meridians), the
+    # homology refuses every collapse that would kill another, so g loops are left even where
+    # the solid would let every loop die.
+    orig, con, faces = mesh
+    c = collapse(con, faces, original=orig, solid=_AllDiscs())
+    check_valid(c, con)
+    s = graph_summary(c)
+    assert s["components"] == 1 and s["cycle_rank"] == genus
+
+
 def test_solid_aware_collapse_rejects_bad_arguments():
     tri = np.array([[0, 1, 2]])
     with pytest.raises(InputError, match="original"):
