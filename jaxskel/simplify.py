@@ -196,10 +196,11 @@ def collapse(
     solid : Solid, optional
         The solid the mesh bounded before contraction, such as a
         :class:`~jaxskel.bvh.FaceTree` of the original surface. With it, a collapse may kill a
-        3-cycle that is not a face only if the cycle, realised on the original surface, spans a
-        disc inside the solid (see the module docstring): the holes of a plate that contracted
-        to a sheet survive as skeleton loops, the meridians of tubes do not. Without it, which
-        3-cycles die is left to the cost (Au et al.).
+        3-cycle that is not a face only if the cycle bounds in what is left of the surface's
+        homology or, while fewer than g classes have died, spans a disc inside the solid when
+        realised on the original surface (see the module docstring): the holes of a plate that
+        contracted to a sheet survive as skeleton loops, the meridians of tubes do not. Without
+        it, which 3-cycles die is left to the cost (Au et al.).
 
     Returns
     -------
