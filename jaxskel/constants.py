@@ -73,6 +73,11 @@ CONTAIN_ROUNDS = 4
 #: Sample spacing of the containment check along edges, relative to the bounding-box diagonal
 #: (half the spacing of the inside-fraction figure, so what it scores has been checked).
 CONTAIN_SPACING = 0.005
+#: Routing of edges that still cross the surface (curve.inside_paths): the chord midpoints of the
+#: mesh vertices within this multiple of the edge's length of its middle make the path graph, and
+#: each point joins this many nearest.
+ROUTE_REACH = 4.0
+ROUTE_NEIGHBOURS = 16
 #: Iterations of the ray-based cross-section centring (curve.centre_in_sections); each moves a
 #: node at most half its radius, and two or three reach the centre of a round section.
 SECTION_ITERATIONS = 6

@@ -249,8 +249,8 @@ def segment_skeleton(skel: Skeleton, points: np.ndarray, inside=None,
     return out
 
 
-__all__ = ["centre_in_sections", "contain", "densify", "inward_midpoints", "merge_close",
-           "prune_twigs", "recentre", "segment_skeleton", "trace_segments"]
+__all__ = ["centre_in_sections", "clear_segments", "contain", "densify", "inside_paths",
+           "inward_midpoints", "merge_close", "prune_twigs", "recentre", "segment_skeleton", "trace_segments"]
 
 
 def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
@@ -459,6 +459,97 @@ def _best_inside(query, ends, vertices, normals, tree, kd, samples: int = 8) -> 
     return np.where(found[:, None], cand[np.arange(m), best], query)
 
 
+def clear_segments(tree, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """(m,) bool: whether each segment from ``starts`` to ``ends`` (m, 3) meets no face of
+    ``tree`` (a segment of zero length meets none). Exact, unlike sampling: a segment from a
+    point inside that meets no face stays inside, however thin the wall it passes."""
+    d = np.asarray(ends, np.float64) - np.asarray(starts, np.float64)
+    length = np.linalg.norm(d, axis=1)
+    clear = length == 0
+    go = ~clear
+    if go.any():
+        t, _ = tree.first_hit(starts[go], d[go] / length[go, None], length[go])
+        clear[go] = ~np.isfinite(t)
+    return clear
+
+
+def inside_paths(nodes: np.ndarray, edges: np.ndarray, vertices: np.ndarray,
+                 normals: np.ndarray, tree, kdtree, reach: float = C.ROUTE_REACH,
+                 neighbours: int = C.ROUTE_NEIGHBOURS) -> list[np.ndarray | None]:
+    """For each edge (a, b) between nodes inside a closed mesh: the shortest path from a to b
+    that meets no face, through the inward-chord midpoints of the mesh vertices near the edge.
+
+    The graph of the path search has the two ends and the chord midpoints (near the medial
+    surface, see :func:`inward_midpoints`) of the mesh vertices within ``reach`` × the edge's
+    length of its middle; each point joins its ``neighbours`` nearest when the segment between
+    them is clear (:func:`clear_segments`). The shortest path is then pulled taut: from each
+    kept point it jumps to the farthest later point in clear view.
+
+    Parameters
+    ----------
+    nodes : (K, 3)
+    edges : (m, 2) int
+        The edges to route.
+    vertices, normals : (n, 3)
+        Mesh vertices and unit inward normals, in the nodes' units.
+    tree : :class:`jaxskel.bvh.FaceTree` over that mesh
+    kdtree : scipy.spatial.cKDTree over ``vertices``
+
+    Returns
+    -------
+    list of (h, 3) arrays or None
+        Per edge, the h >= 0 points the path passes between a and b; None where no clear path
+        lies within reach (or an end is outside).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+    from scipy.spatial import cKDTree
+
+    a, b = nodes[edges[:, 0]], nodes[edges[:, 1]]
+    length = np.linalg.norm(b - a, axis=1)
+    middle = 0.5 * (a + b)
+    near = kdtree.query_ball_point(middle, reach * length)
+    used = np.unique(np.concatenate([np.asarray(x, dtype=np.int64) for x in near] + [[]]))
+    used = used.astype(np.int64)
+    cand, ok = inward_midpoints(vertices[used], vertices[used], normals[used], tree,
+                                cKDTree(vertices[used]), k=1) if len(used) else (None, None)
+    points = cand[:, 0][ok[:, 0]] if len(used) else np.zeros((0, 3))
+    cand_tree = cKDTree(points) if len(points) else None
+    ends_inside = tree.inside(np.concatenate([a, b])).reshape(2, -1).all(axis=0)
+    paths: list[np.ndarray | None] = []
+    for e in range(len(edges)):
+        if not ends_inside[e] or cand_tree is None:
+            paths.append(None)
+            continue
+        local = np.asarray(cand_tree.query_ball_point(middle[e], reach * length[e]),
+                           dtype=np.int64)
+        pts = np.concatenate([a[e:e + 1], b[e:e + 1], points[np.sort(local)]])
+        k = min(neighbours, len(pts) - 1)
+        dist, nb = cKDTree(pts).query(pts, k=k + 1)
+        i = np.repeat(np.arange(len(pts)), k)
+        j = nb[:, 1:].ravel()
+        clear = clear_segments(tree, pts[i], pts[j])
+        graph = coo_matrix((dist[:, 1:].ravel()[clear], (i[clear], j[clear])),
+                           shape=(len(pts), len(pts)))
+        d, pred = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
+        if not np.isfinite(d[1]):
+            paths.append(None)
+            continue
+        path = [1]
+        while path[-1] != 0:
+            path.append(int(pred[path[-1]]))
+        path = np.array(path[::-1])
+        taut, at = [], 0
+        while at < len(path) - 1:
+            later = np.arange(len(path) - 1, at, -1)
+            seen = clear_segments(tree, np.repeat(pts[path[at]][None], len(later), axis=0),
+                                  pts[path[later]])
+            at = int(later[np.argmax(seen)])
+            taut.append(path[at])
+        paths.append(pts[np.array(taut[:-1], dtype=np.int64)])
+    return paths
+
+
 def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: np.ndarray,
             tree, spacing: float, rounds: int = C.CONTAIN_ROUNDS) -> tuple[Skeleton, dict]:
     """Bring a skeleton of a closed mesh inside it: nodes, then edges.
@@ -468,8 +559,10 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
     split at its middle outside sample, and the new node moves to the inward-chord midpoint near
     it from which both halves of the edge stay inside the most; this repeats
     for up to ``rounds`` rounds, so a chord that cuts a concave corner (where a limb meets the
-    body, or a bent thin limb) bends around it. Vertices are then re-mapped along the finer
-    segments.
+    body, or a bent thin limb) bends around it. An edge that still meets a face, exactly
+    (:func:`clear_segments`; a chord across a hole or through a wall thinner than the sample
+    spacing), is replaced by the shortest clear path through the chord midpoints near it
+    (:func:`inside_paths`). Vertices are then re-mapped along the finer segments.
 
     Seed §3.1 asks that the segments of the skeleton stay inside the model; Au et al. leave the
     nodes where the contraction put them, which for a body that contracted into a sheet can be
@@ -490,7 +583,8 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
     -------
     skeleton : Skeleton
     info : dict
-        ``moved_nodes`` and ``split_edges`` counts.
+        ``moved_nodes``, ``split_edges``, ``crossing_edges`` (edges that met a face after the
+        split rounds) and ``routed_edges`` (of those, the ones replaced by a clear path) counts.
     """
     from scipy.spatial import cKDTree
 
@@ -525,7 +619,26 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
         edges = np.concatenate([edges[keep], np.stack([edges[which, 0], ids], 1),
                                 np.stack([ids, edges[which, 1]], 1)])
         split += len(which)
-    info = {"moved_nodes": int(out.sum()), "split_edges": split}
+    # Edges that still meet a face (a chord across a hole, or through a thin wall that the
+    # samples stepped over) take the shortest clear path through the chord midpoints near them.
+    crossing = np.flatnonzero(~clear_segments(tree, nodes[edges[:, 0]], nodes[edges[:, 1]]))
+    paths = inside_paths(nodes, edges[crossing], vertices, normals, tree, kd)
+    routed = [(e, path) for e, path in zip(crossing.tolist(), paths, strict=True)
+              if path is not None]
+    if routed:
+        keep = np.ones(len(edges), bool)
+        added, more = [], []
+        count = len(nodes)
+        for e, path in routed:
+            keep[e] = False
+            ids = [edges[e, 0], *range(count, count + len(path)), edges[e, 1]]
+            count += len(path)
+            added.append(path)
+            more += list(zip(ids[:-1], ids[1:], strict=True))
+        nodes = np.concatenate([nodes, *added])
+        edges = np.concatenate([edges[keep], np.array(more, dtype=np.int64).reshape(-1, 2)])
+    info = {"moved_nodes": int(out.sum()), "split_edges": split, "routed_edges": len(routed),
+            "crossing_edges": len(crossing)}
     if not out.any() and len(nodes) == k0:
         return skel, info
     base = Skeleton.from_graph(nodes[:k0], skel.edges, skel.vertex_node, points, root=skel.root)

@@ -84,7 +84,7 @@ def surface_cocycles(n: int, faces: np.ndarray) -> Cocycles | None:
 
     # Spanning forest of the faces across the other edges; the edge to its parent per face.
     by_edge = np.argsort(edge_of_side, kind="stable")
-    first, second = np.arange(len(side))[by_edge][0::2] % len(f), by_edge[1::2] % len(f)
+    first, second = by_edge[0::2] % len(f), by_edge[1::2] % len(f)
     cross = ~tree
     dual = sp.coo_matrix((np.flatnonzero(cross) + 1.0, (first[cross], second[cross])),
                          shape=(len(f), len(f))).tocsr()

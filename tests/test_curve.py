@@ -123,6 +123,59 @@ def test_contain_brings_a_corner_cutting_chord_and_an_outside_node_inside():
     assert wall > 0.1
 
 
+def _torus_ring(degrees):
+    """A torus (core radius 1, tube 0.3) and a ring skeleton on its core circle at ``degrees``."""
+    import jaxskel
+
+    g = jaxskel.load(jaxskel.shapes.torus(1.0, 0.3))
+    t = np.radians(np.asarray(degrees, dtype=np.float64))
+    nodes = np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], axis=1)
+    edges = np.stack([np.arange(len(t)), np.roll(np.arange(len(t)), -1)], axis=1)
+    return g, nodes, edges
+
+
+def test_an_edge_across_the_hole_is_routed_around_it_through_the_tube():
+    from scipy.spatial import cKDTree
+
+    from jaxskel.curve import clear_segments, inside_paths
+
+    # The chord from 0 to 120 degrees passes 0.5 from the centre, in the hole (the tube's inner
+    # wall is at 0.7).
+    g, nodes, edges = _torus_ring([0, 120, 180, 240, 300])
+    v, tree = g.vertices, g.face_tree()
+    clear = clear_segments(tree, nodes[edges[:, 0]], nodes[edges[:, 1]])
+    assert not clear[0]
+    paths = inside_paths(nodes, edges[:1], v, g.inward_normals(), tree, cKDTree(v))
+    path = paths[0]
+    assert path is not None and len(path) >= 1
+    chain = np.concatenate([nodes[:1], path, nodes[1:2]])
+    assert clear_segments(tree, chain[:-1], chain[1:]).all()
+    # It runs through the tube, near the core circle, not out around the torus.
+    core = np.abs(np.hypot(path[:, 0], path[:, 1]) - 1.0)
+    assert core.max() < 0.3 and np.abs(path[:, 2]).max() < 0.3
+    # An edge in clear view needs no point; one with an end outside gets no path.
+    out = nodes.copy()
+    out[1] = [0.0, 3.0, 0.0]
+    short, none = inside_paths(np.concatenate([nodes, out[1:2]]), np.array([[2, 3], [0, 5]]),
+                               v, g.inward_normals(), tree, cKDTree(v))
+    assert len(short) == 0 and none is None
+
+
+def test_contain_leaves_no_edge_that_meets_the_surface():
+    from jaxskel.curve import clear_segments, contain
+
+    g, nodes, edges = _torus_ring([0, 120, 180, 240, 300])
+    v = g.vertices
+    vn = np.argmin(np.linalg.norm(v[:, None] - nodes[None], axis=2), axis=1)
+    skel = Skeleton.from_graph(nodes, edges, vn, v)
+    out, info = contain(skel, v, v, g.inward_normals(), g.face_tree(), 0.01 * g.diagonal)
+    assert clear_segments(g.face_tree(), out.nodes[out.edges[:, 0]],
+                          out.nodes[out.edges[:, 1]]).all()
+    assert out.cycle_rank == 1 and len(out.leaves) == 0
+    np.testing.assert_allclose(out.nodes[:5], nodes)
+    assert info["crossing_edges"] == info["routed_edges"]
+
+
 def test_inward_midpoints_are_inside_and_central():
     from scipy.spatial import cKDTree
 
