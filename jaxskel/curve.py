@@ -249,10 +249,6 @@ def segment_skeleton(skel: Skeleton, points: np.ndarray, inside=None,
     return out
 
 
-__all__ = ["centre_in_sections", "clear_segments", "contain", "densify", "inside_paths",
-           "inward_midpoints", "merge_close", "prune_twigs", "recentre", "segment_skeleton", "trace_segments"]
-
-
 def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
              window: int = 2, weights: np.ndarray | None = None,
              smoothing: float = 0.0) -> Skeleton:
@@ -754,3 +750,8 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
         return skel, 0
     out = Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root)
     return out, int(moved.sum())
+
+
+__all__ = ["centre_in_sections", "clear_segments", "contain", "densify", "inside_paths",
+           "inward_midpoints", "merge_close", "prune_twigs", "recentre", "segment_skeleton",
+           "trace_segments"]
