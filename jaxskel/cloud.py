@@ -207,6 +207,42 @@ def subsample(points: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarr
     return kept, nearest.astype(np.int64)
 
 
+def project_to_planes(x: np.ndarray, idx: np.ndarray, steps: int) -> np.ndarray:
+    """Smooth a noisy cloud: each point moves onto the plane fitted to its neighbourhood.
+
+    Each step fits, for every point, the plane through the Gaussian-weighted mean of itself
+    and its neighbours, with the weighted PCA normal (weights ``exp(−d²/h²)``, h² the median
+    squared distance to the last neighbour), and projects the point onto it: one step of the
+    moving-least-squares projection of point-set surfaces (Alexa et al. 2003) with a plane
+    for the polynomial. The neighbours stay those of the noisy points.
+
+    On the generated figures with noise of 1% of the diagonal (three draws of 13), two steps
+    took the inside fraction ≥ 0.99 from 32 to 35 of 39 scans and the median centredness from
+    0.045 to 0.040, and shortened the contraction (see ``benchmarks/cloud_quality.py``).
+
+    Parameters
+    ----------
+    x : (n, 3) float
+    idx : (n, k) int
+        Each point's neighbours.
+    steps : int
+
+    Returns
+    -------
+    (n, 3) float64
+    """
+    for _ in range(steps):
+        nb = np.concatenate([x[:, None], x[idx]], axis=1)
+        d2 = np.sum((nb - x[:, None]) ** 2, axis=2)
+        w = np.exp(-d2 / max(float(np.median(d2[:, -1])), 1e-300))
+        mean = np.einsum("nk,nkd->nd", w, nb) / w.sum(axis=1)[:, None]
+        d = (nb - mean[:, None]) * np.sqrt(w)[:, :, None]
+        _, vec = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
+        normal = vec[:, :, 0]
+        x = x - np.einsum("nd,nd->n", x - mean, normal)[:, None] * normal
+    return x
+
+
 def local_rings(uv: np.ndarray, mask: np.ndarray):
     """One-ring of the origin in the 2D Delaunay triangulation of each point's neighbours.
 
@@ -382,6 +418,12 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
         keep, x, n = keep[inlier], x[inlier], len(inlier)
         idx = cKDTree(x).query(x, k=k + 1)[1]
     idx = idx[:, 1:]
+    smoothed = 0
+    if variation is not None and variation > C.CLOUD_NOISY_VARIATION:
+        # Departure from the seed, which contracts the noisy points as they are.
+        smoothed = C.CLOUD_SMOOTHING_STEPS
+        x = project_to_planes(x, idx, smoothed)
+        idx = cKDTree(x).query(x, k=k + 1)[1][:, 1:]
     center = x.mean(axis=0)
     scale = float(np.sqrt(np.mean(np.sum((x - center) ** 2, axis=1))))
     pos = (x - center) / scale  # the neighbours do not depend on the frame
@@ -461,7 +503,7 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
         "cloud": True, "closed": False,
         "input_vertices": len(x_in) if input_points is None else len(input_points), "points": n,
         "welded": int(len(x_in) - len(unique_values(rep))), "outliers": int(outlier.sum()),
-        "k": k, "normals": report_normals,
+        "k": k, "normals": report_normals, "smoothing_steps": smoothed,
         "surface_variation": None if variation is None else float(variation),
         "degenerate_neighbourhoods": int(lonely.sum()), "triangles": int(len(faces)),
         "components": int(connected_components(

@@ -28,6 +28,9 @@ CLOUD_K_MAX = 12
 #: noise of 0.5% of the diagonal 0.06-0.10 (cloud.surface_variation).
 CLOUD_NOISY_VARIATION = 0.03
 CLOUD_K_NOISY = 16
+#: Noisy clouds are smoothed by this many steps of projection onto their neighbourhoods' planes
+#: before the contraction (cloud.project_to_planes).
+CLOUD_SMOOTHING_STEPS = 2
 #: A point whose mean distance to its k neighbours exceeds this multiple of the median of its
 #: neighbours' own is an outlier (a local outlier factor): kept out of the neighbourhoods and
 #: mapped to its nearest inlier. Density changes of 4:1 in area change the factor by about 2.
@@ -63,8 +66,20 @@ TWIG_RELATIVE = 1.6
 #: Nodes closer than this fraction of their radius are merged.
 MERGE_RELATIVE = 0.25
 #: A cloud's triangulation D is trusted as a solid for centring and containment when this fraction
-#: of its points pass the inward/outward check of pipeline._solid_tree.
+#: of its points pass the inward/outward check of pipeline._solid.
 CLOUD_SOLID_AGREEMENT = 0.95
+#: The closed surface of a cloud whose D is not trusted (reconstruct.cloud_surface): the band's
+#: width r in median edge lengths of D (1 leaves holes on some clean scans, 2 rounds the corners
+#: of a noisy hand's fingers more). Fitting is this share of the points within SURFACE_FIT_BANDS
+#: · r of its vertices, and of its vertices of the points (noise of 1% of the diagonal spreads
+#: the points about 0.5 r to either side). At most this many grid cells along the longest side.
+SURFACE_BAND = 1.5
+SURFACE_FIT = 0.95
+SURFACE_FIT_BANDS = 1.5
+#: ... and the points' depths below the closing's surface spread (interquartile range) over at
+#: most this many band widths (noise of 1% of the diagonal: 0.15-0.25; 3%: 0.73).
+SURFACE_MAX_SPREAD = 0.6
+SURFACE_MAX_CELLS = 160
 #: Containment (curve.contain): mesh vertices tried per outside point, and rounds of edge
 #: splitting. Eight candidates almost always include one whose inward chord is a full
 #: cross-section; four rounds let a chord bend around a corner at up to 16 new nodes.

@@ -546,8 +546,56 @@ def inside_paths(nodes: np.ndarray, edges: np.ndarray, vertices: np.ndarray,
     return paths
 
 
+def _cut_extra_loops(n: int, edges: np.ndarray, candidates: np.ndarray, loops: int) -> np.ndarray:
+    """(c,) bool over ``candidates`` (edge indices, tried in the order given): which
+    to cut so that the graph of ``n`` nodes keeps at most ``loops`` independent cycles. An edge
+    is cut only where its ends stay connected without it (it lies on a cycle)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    live = np.ones(len(edges), bool)
+    cut = np.zeros(len(candidates), bool)
+
+    def components(mask):
+        e = edges[mask]
+        g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+        return connected_components(g, directed=False)
+
+    rank = len(edges) - n + components(live)[0]
+    for i, e in enumerate(candidates):
+        if rank <= loops:
+            break
+        live[e] = False
+        _, label = components(live)
+        if label[edges[e, 0]] == label[edges[e, 1]]:
+            cut[i] = True
+            rank -= 1
+        else:
+            live[e] = True
+    return cut
+
+
+def _cut_outside_loops(nodes, edges, tree, spacing: float, loops: int):
+    """``(edges, cut)``: ``edges`` without those that leave the solid and lie on cycles, most
+    outside samples first, while the graph has more than ``loops`` independent cycles."""
+    from .quality import sample_edges
+
+    samples, edge_index, _ = sample_edges(nodes, edges, spacing)
+    outside = np.bincount(edge_index[~tree.inside(samples)], minlength=len(edges))
+    outside[~clear_segments(tree, nodes[edges[:, 0]], nodes[edges[:, 1]])] += 1
+    leaving = np.flatnonzero(outside > 0)
+    if len(leaving) == 0:
+        return edges, 0
+    leaving = leaving[np.argsort(-outside[leaving], kind="stable")]
+    cut = _cut_extra_loops(len(nodes), edges, leaving, loops)
+    keep = np.ones(len(edges), bool)
+    keep[leaving[cut]] = False
+    return edges[keep], int(cut.sum())
+
+
 def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: np.ndarray,
-            tree, spacing: float, rounds: int = C.CONTAIN_ROUNDS) -> tuple[Skeleton, dict]:
+            tree, spacing: float, rounds: int = C.CONTAIN_ROUNDS,
+            loops: int | None = None) -> tuple[Skeleton, dict]:
     """Bring a skeleton of a closed mesh inside it: nodes, then edges.
 
     A node outside the model moves to the nearest inward-chord midpoint
@@ -574,13 +622,20 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
     tree : :class:`jaxskel.bvh.FaceTree` over that mesh
     spacing : float
         Sample spacing along edges (a length in the skeleton's units).
+    loops : int, optional
+        The solid's genus, where the skeleton's loops were not made to follow it (a cloud's
+        surgery does not know its solid): first, while the skeleton has more independent
+        cycles, an edge that leaves the solid and lies on a cycle is cut (the most outside
+        samples first). A loop that leaves the solid and that the solid does not have is a
+        bridge across a gap (two noisy fingers joined at their tips).
 
     Returns
     -------
     skeleton : Skeleton
     info : dict
-        ``moved_nodes``, ``split_edges``, ``crossing_edges`` (edges that met a face after the
-        split rounds) and ``routed_edges`` (of those, the ones replaced by a clear path) counts.
+        ``moved_nodes``, ``cut_edges`` (see ``loops``), ``split_edges``, ``crossing_edges``
+        (edges that met a face after the split rounds) and ``routed_edges`` (of those, the ones
+        replaced by a clear path) counts.
     """
     from scipy.spatial import cKDTree
 
@@ -592,6 +647,9 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
     cand, ok = inward_midpoints(nodes[out], vertices, normals, tree, kd)
     nodes[out] = np.where(ok[:, :1], cand[:, 0], nodes[out])
     edges = skel.edges.copy()
+    n_cut = 0
+    if loops is not None and len(edges):
+        edges, n_cut = _cut_outside_loops(nodes, edges, tree, spacing, loops)
     k0 = len(nodes)
     split = 0
     for _ in range(rounds):
@@ -634,8 +692,8 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
         nodes = np.concatenate([nodes, *added])
         edges = np.concatenate([edges[keep], np.array(more, dtype=np.int64).reshape(-1, 2)])
     info = {"moved_nodes": int(out.sum()), "split_edges": split, "routed_edges": len(routed),
-            "crossing_edges": len(crossing)}
-    if not out.any() and len(nodes) == k0:
+            "crossing_edges": len(crossing), "cut_edges": n_cut}
+    if not out.any() and len(nodes) == k0 and not n_cut:
         return skel, info
     base = Skeleton.from_graph(nodes[:k0], skel.edges, skel.vertex_node, points, root=skel.root)
     return _regrid(base, nodes, edges, points), info

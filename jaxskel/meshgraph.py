@@ -137,14 +137,7 @@ class MeshGraph:
         """
         if self.normals is not None:
             return -self.normals
-        v, f = self.positions, self.faces
-        fn = 0.5 * np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-        vn = np.zeros_like(v)
-        for c in range(3):
-            np.add.at(vn, f[:, c], fn)
-        vn *= -self.orientation
-        norm = np.linalg.norm(vn, axis=1, keepdims=True)
-        return np.where(norm > 0, vn / np.where(norm > 0, norm, 1.0), 0.0)
+        return -self.orientation * vertex_normals(self.positions, self.faces)
 
     def edges(self) -> np.ndarray:
         """(E, 2) int64 unique undirected edges of the neighbourhood graph (faces and bridges)."""
@@ -182,6 +175,18 @@ class MeshGraph:
         center = moved.mean(axis=0)
         return replace(self, positions=(moved - center) / self.scale, center=center,
                        input_vertices=pose)
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n, 3) unit area-weighted vertex normals of triangles ``faces`` (F, 3) over ``vertices``
+    (n, 3), on the side the triangles face; zero at a vertex of no (or only degenerate) faces."""
+    v, f = vertices, faces
+    fn = 0.5 * np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    vn = np.zeros_like(v, dtype=np.float64)
+    for c in range(3):
+        np.add.at(vn, f[:, c], fn)
+    norm = np.linalg.norm(vn, axis=1, keepdims=True)
+    return np.where(norm > 0, vn / np.where(norm > 0, norm, 1.0), 0.0)
 
 
 def principal_axes(points: np.ndarray) -> np.ndarray:

@@ -10,8 +10,6 @@ from dataclasses import dataclass
 
 import jax
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from . import constants as C
@@ -26,7 +24,9 @@ from .curve import (
     recentre,
     segment_skeleton,
 )
-from .meshgraph import MeshGraph, from_read, load
+from .meshgraph import MeshGraph, from_read, load, vertex_normals
+from .quality import euler_genus
+from .reconstruct import cloud_surface
 from .sdf import graph_sdf
 from .sheet import absorbed_nodes, sheet_complex, sheet_nodes, sheet_vertices
 from .simplify import collapse, refine_embedding
@@ -87,18 +87,22 @@ def _mean_edge(graph: MeshGraph) -> float:
     return float(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=2).mean())
 
 
-def _solid_tree(graph: MeshGraph, info: dict):
-    """The face tree whose inside test the centring and containment trust, or None.
+def _solid(graph: MeshGraph, info: dict):
+    """The solid the centring and containment trust, as ``(tree, vertices, inward normals,
+    genus)`` in the input's units, or None; the genus only for the closed surface of a noisy
+    cloud (whose skeleton's loops the containment then trims to it).
 
     A closed mesh bounds its solid. A cloud's global triangulation D is oriented by the cloud's
     normals, so its winding number has an inside too, but only where D closes around the
     shape: the test is trusted when, for at least ``CLOUD_SOLID_AGREEMENT`` of the points, half
     a mean edge inwards along the normal is inside and half an edge outwards is outside
     (clean scans of the generated figures: 1.000; 1% noise: 0.68-0.86; CGAL's oni 0.84, the
-    laser-scanned tree branch 0.64). Departure from the seed, which has no containment step.
+    laser-scanned tree branch 0.64). Where it is not, the solid is the closed surface of
+    :func:`jaxskel.reconstruct.cloud_surface`, when that fits the cloud. Departure from the
+    seed, which has no containment step.
     """
     if graph.report.get("closed"):
-        return graph.face_tree()
+        return graph.face_tree(), graph.vertices, graph.inward_normals(), None
     if not graph.report.get("cloud") or len(graph.faces) == 0:
         return None
     tree = graph.face_tree()
@@ -106,21 +110,20 @@ def _solid_tree(graph: MeshGraph, info: dict):
     v, inward = graph.vertices, graph.inward_normals()
     agree = float(np.mean(tree.inside(v + step * inward) & ~tree.inside(v - step * inward)))
     info["cloud_solid_agreement"] = agree
-    return tree if agree >= C.CLOUD_SOLID_AGREEMENT else None
+    if agree >= C.CLOUD_SOLID_AGREEMENT:
+        return tree, v, inward, None
+    surface = cloud_surface(graph.positions @ graph.axes, graph.faces)
+    info["cloud_surface"] = surface is not None
+    if surface is None:
+        return None
+    sv, sf = graph.to_input_units(surface[0] @ graph.axes.T), surface[1]
+    info["cloud_surface_genus"] = genus = euler_genus(sf)
+    return FaceTree(sv, sf), sv, -vertex_normals(sv, sf), genus
 
 
 def _has_handles(graph: MeshGraph) -> bool:
-    """Whether a closed graph's surface has genus above 0: by its Euler characteristic
-    ``V - E + F`` against twice its number of components."""
-    f = graph.faces
-    sides = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    edges = len(np.unique(sides[:, 0] * graph.n + sides[:, 1]))
-    used = np.unique(f)
-    join = sp.coo_matrix((np.ones(len(sides)), (sides[:, 0], sides[:, 1])),
-                         shape=(graph.n, graph.n))
-    _, label = connected_components(join, directed=False)
-    components = len(np.unique(label[used]))
-    return 2 * components - (len(used) - edges + len(f)) > 0
+    """Whether a closed graph's surface has genus above 0."""
+    return euler_genus(graph.faces) > 0
 
 
 def _surgery_solid(graph: MeshGraph) -> tuple[np.ndarray, FaceTree]:
@@ -198,8 +201,9 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
     area = np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=graph.n)
     centred = recentre(skel, points, weights=area[graph.vertex_of_input[~excluded]],
                        smoothing=0.5)
-    tree = _solid_tree(graph, info)
-    if tree is not None:
+    solid = _solid(graph, info)
+    if solid is not None:
+        tree, solid_vertices, solid_inward, loops = solid
         # Keep a centred node only where it stays inside the model.
         ok = tree.inside(centred.nodes)
         moved = ok | ~tree.inside(skel.nodes)
@@ -208,8 +212,8 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
         info["recentred_nodes"] = int(moved.sum())
         centred, info["section_centred_nodes"] = centre_in_sections(centred, tree, points,
                                                                      axes=graph.axes)
-        centred, contained = contain(centred, points, graph.vertices, graph.inward_normals(), tree,
-                                     C.CONTAIN_SPACING * graph.diagonal)
+        centred, contained = contain(centred, points, solid_vertices, solid_inward, tree,
+                                     C.CONTAIN_SPACING * graph.diagonal, loops=loops)
         info.update(contained)
     return centred
 

@@ -31,6 +31,7 @@ __all__ = [
     "axis_error",
     "centredness",
     "cycle_rank",
+    "euler_genus",
     "genus",
     "inside",
     "inside_fraction",
@@ -301,11 +302,12 @@ def genus(faces, n_vertices: int | None = None) -> int:
             "has boundary, non-manifold or inconsistently oriented edges. Repair it first (for "
             "example with trimesh's `fill_holes` and `fix_normals`)."
         )
-    return _euler_genus(f)
+    return euler_genus(f)
 
 
-def _euler_genus(f: np.ndarray) -> int:
-    """``(2C - χ) / 2`` of a mesh already known to be a closed oriented manifold."""
+def euler_genus(f: np.ndarray) -> int:
+    """``(2C - χ) / 2`` of triangles ``f`` (F, 3) already known to be a closed oriented
+    manifold (unchecked, unlike :func:`genus`): χ and the C components over the used vertices."""
     used, local = np.unique(f, return_inverse=True)
     local = local.reshape(f.shape)
     n_used = len(used)
@@ -910,5 +912,5 @@ def summarize(vertices, faces, nodes, edges, spacing: float | None = None) -> di
         "junctions": junction_count(len(x), simple),
         "inside": float(np.mean(is_in)),
         "median_centredness": float(np.median(values[valid])) if np.any(valid) else 1.0,
-        "genus": _euler_genus(f) if closed else None,
+        "genus": euler_genus(f) if closed else None,
     }

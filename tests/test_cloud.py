@@ -201,18 +201,36 @@ def test_outliers_are_mapped_and_do_not_break_the_skeleton(capsule_points):
     assert np.allclose(skel.nodes, alone.nodes)
 
 
-def test_a_clean_scan_is_centred_in_its_own_solid_and_a_noisy_one_is_not_trusted():
+def test_a_clean_scan_is_centred_in_its_own_solid():
     # A clean scan's triangulation D closes around the shape, so its winding number is an
-    # inside test the centring and containment use; a noisy scan's D does not pass the check.
+    # inside test the centring and containment use.
     fig = shapes.y_shape(resolution=30)
     clean = jaxskel.skeletonize(fig.scan(3000))
     assert clean.diagnostics["cloud_solid_agreement"] >= 0.95
+    assert clean.diagnostics["graph"]["smoothing_steps"] == 0
     assert clean.diagnostics["section_centred_nodes"] > 0
     row = quality.summarize(fig.vertices, fig.faces, clean.nodes, clean.edges)
     assert row["median_centredness"] < 0.015 and row["inside"] >= 0.995  # 0.027 without
-    noisy = jaxskel.skeletonize(fig.scan(3000, noise=0.01))
-    assert noisy.diagnostics["cloud_solid_agreement"] < 0.95
-    assert "section_centred_nodes" not in noisy.diagnostics
+
+
+@pytest.mark.parametrize("noise, solid", [(0.01, "D"), (0.02, "closing"), (0.03, None)])
+def test_noisy_scans_are_smoothed_and_centred_in_the_solid_they_fit(noise, solid):
+    # Noisy scans are projected onto their neighbourhoods' planes. At 1% of the diagonal the
+    # smoothed D then closes (median centredness 0.027; 0.062 before smoothing); at 2% it does
+    # not, and the closing of D is the solid (0.061, 0.075 without); at 3% the closing is too
+    # ragged to centre on and neither is used.
+    fig = shapes.y_shape(resolution=30)
+    skel = jaxskel.skeletonize(fig.scan(3000, noise=noise))
+    d = skel.diagnostics
+    assert d["graph"]["smoothing_steps"] == 2
+    assert (d["cloud_solid_agreement"] >= 0.95) == (solid == "D")
+    assert d.get("cloud_surface", False) == (solid == "closing")
+    assert ("section_centred_nodes" in d) == (solid is not None)
+    row = quality.summarize(fig.vertices, fig.faces, skel.nodes, skel.edges)
+    assert row["cycle_rank"] == 0 and row["leaves"] == 3 and row["inside"] >= 0.99
+    assert row["median_centredness"] < {0.01: 0.04, 0.02: 0.07, 0.03: 0.09}[noise]
+    if solid == "closing":
+        assert d["cloud_surface_genus"] == 0
 
 
 def test_noisy_cloud_is_finite_with_the_right_leaves():

@@ -176,6 +176,26 @@ def test_contain_leaves_no_edge_that_meets_the_surface():
     assert info["crossing_edges"] == info["routed_edges"]
 
 
+def test_contain_cuts_crossing_edges_of_loops_the_solid_does_not_have():
+    from jaxskel.curve import contain
+
+    # The torus ring with a chord across the hole. Told the solid's genus (1), contain routes
+    # the chord and keeps the loop; told 0 loops (as for two fingers bridged at their tips),
+    # it cuts the chord instead, which lies on the loop, and keeps everything else.
+    g, nodes, edges = _torus_ring([0, 120, 180, 240, 300])
+    v = g.vertices
+    vn = np.argmin(np.linalg.norm(v[:, None] - nodes[None], axis=2), axis=1)
+    skel = Skeleton.from_graph(nodes, edges, vn, v)
+    kept, info = contain(skel, v, v, g.inward_normals(), g.face_tree(), 0.01 * g.diagonal,
+                         loops=1)
+    assert kept.cycle_rank == 1 and info["cut_edges"] == 0
+    cut, info = contain(skel, v, v, g.inward_normals(), g.face_tree(), 0.01 * g.diagonal,
+                        loops=0)
+    assert cut.cycle_rank == 0 and info["cut_edges"] == 1 and info["routed_edges"] == 0
+    assert len(cut.leaves) == 2 and len(cut.nodes) == 5
+    assert cut.vertex_node.min() >= 0 and cut.vertex_node.max() < 5
+
+
 def test_inward_midpoints_are_inside_and_central():
     from scipy.spatial import cKDTree
 
