@@ -96,8 +96,9 @@ def _solid(graph: MeshGraph, info: dict):
     normals, so its winding number has an inside too, but only where D closes around the
     shape: the test is trusted when, for at least ``CLOUD_SOLID_AGREEMENT`` of the points, half
     a mean edge inwards along the normal is inside and half an edge outwards is outside
-    (clean scans of the generated figures: 1.000; 1% noise: 0.68-0.86; CGAL's oni 0.84, the
-    laser-scanned tree branch 0.64). Where it is not, the solid is the closed surface of
+    (clean scans of the generated figures: 1.000; 1% noise: 0.68-0.86 as scanned, 0.83-1.00
+    once smoothed by :func:`jaxskel.cloud.project_to_planes`; the laser-scanned tree branch
+    0.64). Where it is not, the solid is the closed surface of
     :func:`jaxskel.reconstruct.cloud_surface`, when that fits the cloud. Departure from the
     seed, which has no containment step.
     """
