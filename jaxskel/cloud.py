@@ -216,9 +216,10 @@ def project_to_planes(x: np.ndarray, idx: np.ndarray, steps: int) -> np.ndarray:
     moving-least-squares projection of point-set surfaces (Alexa et al. 2003) with a plane
     for the polynomial. The neighbours stay those of the noisy points.
 
-    On the generated figures with noise of 1% of the diagonal (three draws of 13), two steps
-    took the inside fraction ≥ 0.99 from 32 to 35 of 39 scans and the median centredness from
-    0.045 to 0.040, and shortened the contraction (see ``benchmarks/cloud_quality.py``).
+    On the generated figures with noise of 1% of the diagonal (three draws of 13, 5,000
+    points, with the closing of :mod:`jaxskel.reconstruct` in both runs), two steps took the
+    scans with inside fraction ≥ 0.99 from 33 to 36 of 39 and the median centredness from 0.045
+    to 0.040; topology was right on 35 and 34 of them.
 
     Parameters
     ----------
