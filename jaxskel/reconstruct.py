@@ -33,17 +33,7 @@ from scipy.spatial import cKDTree
 
 from . import constants as C
 from .errors import InputError
-from .shapes import implicit_mesh
-
-
-def _grid(lo: np.ndarray, hi: np.ndarray, resolution: int):
-    """The node grid :func:`implicit_mesh` samples for ``(lo, hi, resolution)``: its origin
-    (3,), spacing and shape (3 ints)."""
-    extent = hi - lo
-    h = float(extent.max()) / resolution
-    cells = np.maximum(np.ceil(extent / h - 1e-9).astype(np.int64), 1)
-    origin = 0.5 * (lo + hi) - 0.5 * cells * h
-    return origin, h, tuple(int(c) + 1 for c in cells)
+from .shapes import grid_layout, implicit_mesh
 
 
 def closing_depth(points: np.ndarray, radius: float, lo: np.ndarray, hi: np.ndarray,
@@ -66,7 +56,7 @@ def closing_depth(points: np.ndarray, radius: float, lo: np.ndarray, hi: np.ndar
         ``depth(q (m, 3)) -> (m,)`` float64, the distance to the outside E in the points'
         units, trilinear in the grid's values (0 on E).
     """
-    origin, h, shape = _grid(lo, hi, resolution)
+    origin, h, shape = grid_layout(lo, hi, resolution)
     cell = np.clip(np.rint((points - origin) / h).astype(np.int64), 0, np.array(shape) - 1)
     occupied = np.zeros(shape, dtype=bool)
     occupied[tuple(cell.T)] = True
@@ -143,7 +133,7 @@ def cloud_surface(vertices: np.ndarray, faces: np.ndarray, *, band: float = C.SU
     # about the true surface, so the surface goes in to the median depth of the points, and at
     # least one cell, so that an open sheet (a slab of depth r, to the grid's rounding) has no
     # inside.
-    cell = float((hi - lo).max()) / resolution
+    cell = grid_layout(lo, hi, resolution)[1]
     below = depth(points) - r
     spread = float(np.subtract(*np.percentile(below, [75, 25])))
     if spread > C.SURFACE_MAX_SPREAD * r:

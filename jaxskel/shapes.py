@@ -37,6 +37,7 @@ __all__ = [
     "double_torus",
     "ellipsoid_sdf",
     "figures",
+    "grid_layout",
     "hand",
     "handle_figure",
     "holed_plate",
@@ -347,6 +348,29 @@ _TETS = _cube_tets()
 _CASES = _case_table()
 
 
+def grid_layout(lo: np.ndarray, hi: np.ndarray, resolution: int):
+    """The node grid :func:`implicit_mesh` samples for a box and resolution.
+
+    Cubic cells, ``resolution`` of them along the box's longest side, the other sides rounded
+    up to whole cells with the box centred.
+
+    Returns
+    -------
+    origin : (3,) float64
+        The first node.
+    spacing : float
+        The cells' side.
+    shape : tuple of 3 int
+        Nodes along each axis.
+    """
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    extent = hi - lo
+    h = float(extent.max()) / resolution
+    cells = np.maximum(np.ceil(extent / h - 1e-9).astype(np.int64), 1)
+    origin = 0.5 * (lo + hi) - 0.5 * cells * h
+    return origin, h, tuple(int(c) + 1 for c in cells)
+
+
 def implicit_mesh(
     sdf: SDF,
     lo: Sequence[float],
@@ -410,11 +434,8 @@ def implicit_mesh(
         raise InputError(
             f"implicit_mesh: relax_steps must be a non-negative integer, got {relax_steps}."
         )
-    extent = hi - lo
-    h = float(extent.max()) / int(resolution)
-    cells = np.maximum(np.ceil(extent / h - 1e-9).astype(np.int64), 1)
-    origin = 0.5 * (lo + hi) - 0.5 * cells * h
-    shape = tuple(int(c) + 1 for c in cells)
+    origin, h, shape = grid_layout(lo, hi, int(resolution))
+    cells = np.array(shape, dtype=np.int64) - 1
     strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
 
     axes = [origin[d] + h * np.arange(shape[d]) for d in range(3)]
