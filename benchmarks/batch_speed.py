@@ -12,12 +12,14 @@ Contraction: the loop contracts each pose's graph (:meth:`jaxskel.MeshGraph.pose
 connectivity) with :func:`jaxskel.contract`; the batch contracts all of them in one
 :func:`jaxskel.contract_batch` call, and, when JAX sees several devices (for instance
 ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` on a CPU), also sharded over them. Whole
-pipeline: a loop of :func:`jaxskel.skeletonize` over the pose meshes against one
-:func:`jaxskel.skeletonize_batch` (split over every device JAX shows, its default). Warm
+pipeline: one :func:`jaxskel.skeletonize_batch` (split over every device JAX shows, its
+default) against a loop of :func:`jaxskel.skeletonize` over the pose meshes, each loaded (and,
+above ``max_vertices``, decimated) on its own, and against a loop over the poses of the one
+graph the batch shares (:meth:`MeshGraph.posed`), which is what the batch computes. Warm
 timings: one call of each compiles first. Also checks that batch and loop agree.
 
     python benchmarks/batch_speed.py [--poses 8] [--sets crane quadruped] [--chunk 1]
-                                     [--no-skeletons]
+                                     [--no-skeletons] [--dtype float64]
 """
 
 from __future__ import annotations
@@ -94,15 +96,22 @@ def run(name, mesh, poses, p, skeletons: bool, chunk):
     if not skeletons:
         return
     sources = [(x, mesh[1]) for x in poses]
-    jaxskel.skeletonize(sources[0])
-    jaxskel.skeletonize_batch(sources)
-    loop, t_loop = timed(lambda: [jaxskel.skeletonize(s) for s in sources])
-    batch, t_batch = timed(lambda: jaxskel.skeletonize_batch(sources))
-    same = sum(len(a.leaves) == len(b.leaves) and a.cycle_rank == b.cycle_rank
-               for a, b in zip(loop, batch, strict=True))
-    print(f"| {name} | skeletonize_batch | {len(poses)} × {len(mesh[0])} input | {t_loop:.2f} | "
-          f"{t_batch:.2f} | {t_loop / t_batch:.2f} | leaves and cycle rank equal on "
-          f"{same}/{len(poses)} | |", flush=True)
+    # The graph skeletonize_batch shares: loaded and decimated as skeletonize does it.
+    shared = jaxskel.load(mesh, max_vertices=jaxskel.constants.SKELETON_MAX_VERTICES)
+    jaxskel.skeletonize(sources[0], p)
+    jaxskel.skeletonize_batch(sources, p)
+    loop, t_loop = timed(lambda: [jaxskel.skeletonize(s, p) for s in sources])
+    alike, t_alike = timed(lambda: [jaxskel.skeletonize(shared.posed(x), p) for x in poses])
+    batch, t_batch = timed(lambda: jaxskel.skeletonize_batch(sources, p))
+    for way, ref, t_ref in (("a loop over the meshes", loop, t_loop),
+                            ("a loop over the shared graph's poses", alike, t_alike)):
+        same = sum(len(a.leaves) == len(b.leaves) and a.cycle_rank == b.cycle_rank
+                   for a, b in zip(ref, batch, strict=True))
+        nodes = sum(len(a.nodes) == len(b.nodes) for a, b in zip(ref, batch, strict=True))
+        print(f"| {name} | skeletonize_batch against {way} | {len(poses)} × {len(mesh[0])} "
+              f"input | {t_ref:.2f} | {t_batch:.2f} | {t_ref / t_batch:.2f} | leaves and "
+              f"cycle rank equal on {same}/{len(poses)}, node count on {nodes}/{len(poses)} | "
+              f"{[(len(b.leaves), b.cycle_rank) for b in batch]} |", flush=True)
 
 
 def main(argv=None) -> int:
@@ -113,8 +122,9 @@ def main(argv=None) -> int:
                     help="also time contract_batch(chunk=N), vmapping N scans at a time")
     ap.add_argument("--no-skeletons", action="store_true",
                     help="time contract_batch only, not skeletonize_batch")
+    ap.add_argument("--dtype", choices=jaxskel.contraction.DTYPES, default="float32")
     args = ap.parse_args(argv)
-    p = jaxskel.ContractionParams()
+    p = jaxskel.ContractionParams(dtype=args.dtype)
     print(f"# {platform.machine()}, {jax.device_count()} device(s) {jax.devices()[0].platform}")
     print("| set | batch | scans × vertices | loop (s) | batch (s) | loop / batch | "
           "iterations per scan | max difference / diagonal |")

@@ -176,6 +176,20 @@ def test_skeletonize_batch_of_poses_follows_each_pose(y_poses):
     np.testing.assert_array_equal(skels[0].vertex_node, skels[1].vertex_node)
 
 
+def test_skeletonize_batch_equals_a_loop_over_the_shared_graphs_poses(y_poses):
+    # What the batch computes: each pose moves the one graph it shares (MeshGraph.posed), so a
+    # loop of skeletonize over those posed graphs is its reference, node for node.
+    f, _, poses = y_poses
+    p = jaxskel.ContractionParams(dtype="float64")
+    skels = jaxskel.skeletonize_batch([(x, f.faces) for x in poses], p)
+    g = jaxskel.load((f.vertices, f.faces), max_vertices=jaxskel.constants.SKELETON_MAX_VERTICES)
+    for x, s in zip(poses, skels, strict=True):
+        one = jaxskel.skeletonize(g.posed(x), p)
+        assert len(s.nodes) == len(one.nodes) and len(s.leaves) == len(one.leaves) == 3
+        np.testing.assert_allclose(s.nodes, one.nodes, atol=1e-7 * g.diagonal)
+        np.testing.assert_array_equal(s.vertex_node, one.vertex_node)
+
+
 def test_skeletonize_batch_of_point_clouds(rng):
     f = shapes.y_shape(resolution=30)
     mesh = trimesh.Trimesh(f.vertices, f.faces)
