@@ -627,7 +627,8 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
         surgery does not know its solid): first, while the skeleton has more independent
         cycles, an edge that leaves the solid and lies on a cycle is cut (the most outside
         samples first). A loop that leaves the solid and that the solid does not have is a
-        bridge across a gap (two noisy fingers joined at their tips).
+        bridge across a gap (two noisy fingers joined at their tips). Leaf branches that the
+        cuts leave are then pruned where they are twigs (:func:`prune_twigs`).
 
     Returns
     -------
@@ -696,7 +697,14 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
     if not out.any() and len(nodes) == k0 and not n_cut:
         return skel, info
     base = Skeleton.from_graph(nodes[:k0], skel.edges, skel.vertex_node, points, root=skel.root)
-    return _regrid(base, nodes, edges, points), info
+    out = _regrid(base, nodes, edges, points)
+    if n_cut:
+        # A cut inside a bridge leaves two stubs, each a short leaf branch: the twig test
+        # removes them (a cut at the tips of two joined fingers leaves two limbs, which stay).
+        # On the noisy quadruped of seed 2 the cut alone gave 8 leaves of 6.
+        n, e, vn, _ = prune_twigs(out.nodes, out.edges, out.vertex_node, out.radii)
+        out = Skeleton.from_graph(n, e, vn, points)
+    return out, info
 
 
 def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 4,

@@ -89,8 +89,9 @@ def _mean_edge(graph: MeshGraph) -> float:
 
 def _solid(graph: MeshGraph, info: dict):
     """The solid the centring and containment trust, as ``(tree, vertices, inward normals,
-    genus)`` in the input's units, or None; the genus only for the closed surface of a noisy
-    cloud (whose skeleton's loops the containment then trims to it).
+    genus)`` in the input's units, or None; the genus, that of the closed surface of
+    :func:`jaxskel.reconstruct.cloud_surface`, only for a noisy (smoothed) cloud, whose
+    skeleton's loops the containment then trims to it.
 
     A closed mesh bounds its solid. A cloud's global triangulation D is oriented by the cloud's
     normals, so its winding number has an inside too, but only where D closes around the
@@ -111,14 +112,22 @@ def _solid(graph: MeshGraph, info: dict):
     v, inward = graph.vertices, graph.inward_normals()
     agree = float(np.mean(tree.inside(v + step * inward) & ~tree.inside(v - step * inward)))
     info["cloud_solid_agreement"] = agree
-    if agree >= C.CLOUD_SOLID_AGREEMENT:
+    trusted = agree >= C.CLOUD_SOLID_AGREEMENT
+    if trusted and not graph.report.get("smoothing_steps"):
         return tree, v, inward, None
+    # A noisy scan's D can pass the test and still bridge a gap with a loop that the shape
+    # does not have (a quadruped's legs joined: 1 of 39 noisy scans): its closing's genus
+    # bounds the loops there too.
     surface = cloud_surface(graph.positions @ graph.axes, graph.faces)
+    genus = None if surface is None else euler_genus(surface[1])
+    if genus is not None:
+        info["cloud_surface_genus"] = genus
+    if trusted:
+        return tree, v, inward, genus
     info["cloud_surface"] = surface is not None
     if surface is None:
         return None
     sv, sf = graph.to_input_units(surface[0] @ graph.axes.T), surface[1]
-    info["cloud_surface_genus"] = genus = euler_genus(sf)
     return FaceTree(sv, sf), sv, -vertex_normals(sv, sf), genus
 
 

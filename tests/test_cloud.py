@@ -229,7 +229,7 @@ def test_noisy_scans_are_smoothed_and_centred_in_the_solid_they_fit(noise, solid
     row = quality.summarize(fig.vertices, fig.faces, skel.nodes, skel.edges)
     assert row["cycle_rank"] == 0 and row["leaves"] == 3 and row["inside"] >= 0.99
     assert row["median_centredness"] < {0.01: 0.04, 0.02: 0.07, 0.03: 0.09}[noise]
-    if solid == "closing":
+    if solid is not None:  # the closing's genus bounds the loops on D too
         assert d["cloud_surface_genus"] == 0
 
 

@@ -196,6 +196,38 @@ def test_contain_cuts_crossing_edges_of_loops_the_solid_does_not_have():
     assert cut.vertex_node.min() >= 0 and cut.vertex_node.max() < 5
 
 
+def test_a_cut_bridge_leaves_no_stub():
+    import jaxskel
+    from jaxskel.curve import contain
+
+    # The Y's skeleton with a bridge between its two arms through a node in the gap (outside):
+    # told 0 loops, contain cuts one of the bridge's edges, and the other, now a short leaf
+    # branch, is pruned as a twig: the Y keeps its 3 leaves (without the pruning: 4).
+    g = jaxskel.load(jaxskel.shapes.y_shape(resolution=30))
+    s = jaxskel.skeletonize(g)
+    assert len(s.leaves) == 3 and s.cycle_rank == 0
+    j = int(np.flatnonzero(np.bincount(s.edges.ravel()) >= 3)[0])
+    ends = s.nodes[s.leaves]
+    arms = ends[np.argsort(ends[:, 1])[-2:]]  # the two upper arms of the Y
+
+    def near(p):
+        return int(np.argmin(np.linalg.norm(s.nodes - p, axis=1)))
+
+    a, b = (near(s.nodes[j] + 0.6 * (end - s.nodes[j])) for end in arms)
+    mid = 0.5 * (s.nodes[a] + s.nodes[b])
+    assert not g.face_tree().inside(mid[None])[0]
+    k = len(s.nodes)
+    bridged = Skeleton.from_graph(np.concatenate([s.nodes, mid[None]]),
+                                  np.concatenate([s.edges, [[a, k], [k, b]]]), s.vertex_node,
+                                  g.input_vertices)
+    assert bridged.cycle_rank == 1
+    out, info = contain(bridged, g.input_vertices, g.vertices, g.inward_normals(),
+                        g.face_tree(), 0.01 * g.diagonal, loops=0)
+    assert info["cut_edges"] == 1
+    assert out.cycle_rank == 0 and len(out.leaves) == 3 and len(out.nodes) == k
+    assert out.vertex_node.min() >= 0 and out.vertex_node.max() < k
+
+
 def test_inward_midpoints_are_inside_and_central():
     from scipy.spatial import cKDTree
 
