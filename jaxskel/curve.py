@@ -169,6 +169,78 @@ def prune_twigs(nodes, edges, vertex_node, radii, relative: float = C.TWIG_RELAT
     return g.result()
 
 
+def collapse_small_loops(nodes, edges, vertex_node, radii, loops: int):
+    """Merge into one node each loop too small to go round a hole, while the graph has more
+    than ``loops`` independent cycles.
+
+    A loop around a hole in a tube of radius r is at least 2πr long; a shorter one (its
+    length below 2π × its nodes' mean radius) is a knot of nodes inside one junction, as
+    the surgery of a noisy cloud leaves where branches meet. Shortest loops first: for every
+    edge, the shortest cycle through it (Dijkstra without the edge).
+
+    Returns ``(nodes, edges, vertex_node, radii)``.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components, dijkstra
+
+    g = _Graph(nodes, edges, vertex_node, radii)
+    count = np.bincount(g.vertex_node, minlength=len(g.nodes)).astype(np.float64)
+
+    def current_edges():
+        return np.array([(a, b) for a in range(len(g.nodes)) for b in g.adj[a] if a < b],
+                        dtype=np.int64).reshape(-1, 2)
+
+    while True:
+        e = current_edges()
+        n_alive = int(g.alive.sum())
+        if len(e) == 0:
+            break
+        k = len(g.nodes)
+        length = np.linalg.norm(g.nodes[e[:, 0]] - g.nodes[e[:, 1]], axis=1)
+        length = np.maximum(length, 1e-12 * max(float(length.max()), 1e-300))  # kept in CSR
+        adj = coo_matrix((np.concatenate([length, length]),
+                          (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
+                         shape=(k, k)).tocsr()
+        n_comp = connected_components(adj, directed=False)[0] - (k - n_alive)
+        if len(e) - n_alive + n_comp <= loops:
+            break
+        # Only edges of the 2-core (what is left once leaves are stripped) lie on cycles.
+        core = np.bincount(e.ravel(), minlength=k)
+        on = np.ones(len(e), bool)
+        while True:
+            leaf = core == 1
+            drop = on & (leaf[e[:, 0]] | leaf[e[:, 1]])
+            if not drop.any():
+                break
+            on &= ~drop
+            core = np.bincount(e[on].ravel(), minlength=k)
+        best = None
+        for i in np.flatnonzero(on):
+            a, b = (int(v) for v in e[i])
+            without = adj.copy()
+            without[a, b] = without[b, a] = 0
+            without.eliminate_zeros()
+            dist, pred = dijkstra(without, indices=a, return_predecessors=True)
+            if not np.isfinite(dist[b]):
+                continue  # a bridge, on no cycle
+            cycle, v = [b], b
+            while v != a:
+                v = int(pred[v])
+                cycle.append(v)
+            perimeter = dist[b] + length[i]
+            if perimeter < 2 * np.pi * float(np.mean(g.radii[cycle])) and (
+                    best is None or perimeter < best[0]):
+                best = (perimeter, cycle)
+        if best is None:
+            break
+        keep = max(best[1], key=lambda v: count[v])
+        for v in best[1]:
+            if v != keep:
+                g.merge(keep, v, count[keep], count[v])
+                count[keep] += count[v]
+    return g.result()
+
+
 def _douglas_peucker(points: np.ndarray, tol: np.ndarray, keep_extra) -> np.ndarray:
     """Indices kept by Douglas–Peucker with per-point tolerance, plus any point for which
     ``keep_extra(i, j)`` says the chord i→j is not acceptable."""
@@ -818,6 +890,6 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
     return out, int(moved.sum())
 
 
-__all__ = ["centre_in_sections", "clear_segments", "contain", "densify", "inside_paths",
-           "inward_midpoints", "merge_close", "prune_twigs", "recentre", "segment_skeleton",
-           "trace_segments"]
+__all__ = ["centre_in_sections", "clear_segments", "collapse_small_loops", "contain", "densify",
+           "inside_paths", "inward_midpoints", "merge_close", "prune_twigs", "recentre",
+           "segment_skeleton", "trace_segments"]

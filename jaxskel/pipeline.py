@@ -17,6 +17,7 @@ from .bvh import FaceTree
 from .contraction import REASONS, ContractionParams, contract
 from .curve import (
     centre_in_sections,
+    collapse_small_loops,
     contain,
     densify,
     merge_close,
@@ -222,6 +223,12 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
         info["recentred_nodes"] = int(moved.sum())
         centred, info["section_centred_nodes"] = centre_in_sections(centred, tree, points,
                                                                      axes=graph.axes)
+        if loops is not None and centred.cycle_rank > loops:
+            before = centred.cycle_rank
+            n, e, vn, _ = collapse_small_loops(centred.nodes, centred.edges, centred.vertex_node,
+                                               centred.radii, loops)
+            centred = Skeleton.from_graph(n, e, vn, points)
+            info["collapsed_loops"] = before - centred.cycle_rank
         centred, contained = contain(centred, points, solid_vertices, solid_inward, tree,
                                      C.CONTAIN_SPACING * graph.diagonal, loops=loops)
         info.update(contained)

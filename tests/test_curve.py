@@ -55,6 +55,32 @@ def test_prune_twigs_removes_bumps_and_keeps_limbs():
     np.testing.assert_allclose(n[v[14]], [2, 0, 0])
 
 
+def test_collapse_small_loops_merges_knots_and_keeps_loops_round_holes():
+    from jaxskel.curve import collapse_small_loops
+    from jaxskel.quality import cycle_rank
+
+    # A ring of radius 1 (12 nodes, tube radius 0.1: a loop round a hole) with a limb whose
+    # junction is a knot: a triangle of side 0.05 among nodes of radius 0.2.
+    t = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    ring = np.stack([np.cos(t), np.sin(t), np.zeros(12)], axis=1)
+    knot = np.array([[1.5, 0, 0], [1.55, 0.0, 0], [1.525, 0.043, 0]])
+    limb = np.array([[2.0, 0, 0], [2.5, 0, 0]])
+    nodes = np.concatenate([ring, knot, limb])
+    edges = [(i, (i + 1) % 12) for i in range(12)] + [(0, 12), (12, 13), (13, 14), (14, 12),
+                                                       (13, 15), (15, 16)]
+    radii = np.concatenate([np.full(12, 0.1), np.full(3, 0.2), np.full(2, 0.1)])
+    vn = np.arange(len(nodes))
+    assert cycle_rank(len(nodes), np.array(edges)) == 2
+    for loops, rank, count in ((0, 1, 15), (1, 1, 15), (2, 2, 17)):
+        n, e, v, r = collapse_small_loops(nodes, np.array(edges), vn, radii, loops)
+        assert cycle_rank(len(n), e) == rank and len(n) == count
+        assert v.max() < len(n)
+    # The knot's nodes went into one junction between the ring and the limb.
+    n, e, v, _ = collapse_small_loops(nodes, np.array(edges), vn, radii, 0)
+    assert v[12] == v[13] == v[14]
+    assert np.bincount(e.ravel())[v[12]] == 2
+
+
 def test_recentre_moves_zigzag_onto_axis():
     axis = np.stack([np.linspace(0, 4, 9), np.zeros(9), np.zeros(9)], 1)
     pts = _tube_points(axis)
