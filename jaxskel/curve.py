@@ -176,9 +176,18 @@ def collapse_small_loops(nodes, edges, vertex_node, radii, loops: int):
     A loop around a hole in a tube of radius r is at least 2πr long; a shorter one (its
     length below 2π × its nodes' mean radius) is a knot of nodes inside one junction, as
     the surgery of a noisy cloud leaves where branches meet. Shortest loops first: for every
-    edge, the shortest cycle through it (Dijkstra without the edge).
+    edge, the shortest cycle through it (Dijkstra without the edge). Departure from the seed,
+    whose surgery keeps every loop of its triangulation.
 
-    Returns ``(nodes, edges, vertex_node, radii)``.
+    Parameters
+    ----------
+    nodes : (K, 3), edges : (E, 2), vertex_node : (N,), radii : (K,)
+        The skeleton graph; radii in the nodes' units.
+    loops : int
+        The genus of the solid: loops beyond it are candidates.
+
+    Returns ``(nodes, edges, vertex_node, radii)``; a merged node takes the vertex-count-weighted
+    mean of its parts.
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components, dijkstra
