@@ -413,7 +413,7 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
                         mid = 0.5 * (nodes[seg[:-2]] + nodes[seg[2:]])
                         nodes[seg[1:-1]] = (1 - step) * nodes[seg[1:-1]] + step * mid
     return Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root,
-                               params=skel.params, timings=skel.timings,
+                               coordinates=False, params=skel.params, timings=skel.timings,
                                diagnostics=skel.diagnostics)
 
 
@@ -468,7 +468,8 @@ def _regrid(skel: Skeleton, all_nodes: np.ndarray, edges: np.ndarray, points: np
         # a rigid motion of the input reassigned 2% of the vertices).
         gap = np.abs(pos[:, None] - arc[None, :]) + 1e-7 * arc[-1] * np.arange(len(seg))
         vertex_node[vs] = seg[gap.argmin(axis=1)]
-    return Skeleton.from_graph(all_nodes, edges, vertex_node, points, root=root)
+    return Skeleton.from_graph(all_nodes, edges, vertex_node, points, root=root,
+                               coordinates=False)
 
 
 def inward_midpoints(query: np.ndarray, vertices: np.ndarray, normals: np.ndarray, tree,
@@ -777,14 +778,15 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
             "crossing_edges": len(crossing), "cut_edges": n_cut}
     if not out.any() and len(nodes) == k0 and not n_cut:
         return skel, info
-    base = Skeleton.from_graph(nodes[:k0], skel.edges, skel.vertex_node, points, root=skel.root)
+    base = Skeleton.from_graph(nodes[:k0], skel.edges, skel.vertex_node, points, root=skel.root,
+                               coordinates=False)
     out = _regrid(base, nodes, edges, points)
     if n_cut:
         # A cut inside a bridge leaves two stubs, each a short leaf branch: the twig test
         # removes them (a cut at the tips of two joined fingers leaves two limbs, which stay).
         # On the noisy quadruped of seed 2 the cut alone gave 8 leaves of 6.
         n, e, vn, _ = prune_twigs(out.nodes, out.edges, out.vertex_node, out.radii)
-        out = Skeleton.from_graph(n, e, vn, points)
+        out = Skeleton.from_graph(n, e, vn, points, coordinates=False)
     return out, info
 
 
@@ -895,7 +897,8 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
         step = np.where(accept, step, 0.5 * step)
     if not moved.any():
         return skel, 0
-    out = Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root)
+    out = Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root,
+                              coordinates=False)
     return out, int(moved.sum())
 
 

@@ -164,14 +164,15 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
     """Refinement, grouping, merging, pruning, centring and containment of the surgery's graph,
     over the input vertices that are not ``excluded``; nodes made only of ``interior`` sheet
     vertices (graph vertices) are dropped. (Nodes of a point path's surface samples have no
-    input vertex and stay.)"""
+    input vertex and stay.) The result has no vertex coordinates along its segments yet:
+    :func:`skeleton_from_contraction` computes them once, over every input vertex."""
     nodes = refine_embedding(col.node_of_vertex, col.nodes, contracted, graph.positions)
     nodes_in = graph.to_input_units(nodes)
     vertex_node = col.node_of_vertex[graph.vertex_of_input][~excluded]
     points = graph.input_vertices[~excluded]
     used = np.bincount(col.node_of_vertex[~interior], minlength=len(col.nodes)) > 0
     nodes_in, edges, vertex_node, kept = _compact(nodes_in, col.edges, vertex_node, used)
-    base = Skeleton.from_graph(nodes_in, edges, vertex_node, points)
+    base = Skeleton.from_graph(nodes_in, edges, vertex_node, points, coordinates=False)
     limit = None
     if sdf is not None:
         # Seed eq. 8, as half-edge collapses between adjacent nodes. Departures: the seed adds
@@ -202,7 +203,7 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
         info["grouped_nodes"] = len(base.nodes) - len(nodes_in)
     nodes_in, edges, vertex_node, radii = prune_twigs(nodes_in, edges, vertex_node, radii)
     info["nodes"] = len(nodes_in)
-    skel = Skeleton.from_graph(nodes_in, edges, vertex_node, points)
+    skel = Skeleton.from_graph(nodes_in, edges, vertex_node, points, coordinates=False)
     skel = densify(skel, points)
     # Surface area per input vertex (a third of its faces'), so slab centroids are those of the
     # surface rather than of the sampling.
@@ -219,7 +220,8 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
         ok = tree.inside(centred.nodes)
         moved = ok | ~tree.inside(skel.nodes)
         nodes = np.where(moved[:, None], centred.nodes, skel.nodes)
-        centred = Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root)
+        centred = Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root,
+                                      coordinates=False)
         info["recentred_nodes"] = int(moved.sum())
         centred, info["section_centred_nodes"] = centre_in_sections(centred, tree, points,
                                                                      axes=graph.axes)
@@ -227,7 +229,7 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
             before = centred.cycle_rank
             n, e, vn, _ = collapse_small_loops(centred.nodes, centred.edges, centred.vertex_node,
                                                centred.radii, loops)
-            centred = Skeleton.from_graph(n, e, vn, points)
+            centred = Skeleton.from_graph(n, e, vn, points, coordinates=False)
             info["collapsed_loops"] = before - centred.cycle_rank
         centred, contained = contain(centred, points, solid_vertices, solid_inward, tree,
                                      C.CONTAIN_SPACING * graph.diagonal, loops=loops)
@@ -304,7 +306,7 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray, *, sdf=N
         full[outliers] = curve.vertex_node[cKDTree(graph.input_vertices[inl]).query(
             graph.input_vertices[outliers])[1]]
     if not interior.any():
-        return curve.with_(vertex_node=full), info
+        return curve.with_vertex_map(full, graph.input_vertices), info
     # The sheet: its vertices' clusters become nodes after the curve nodes; its faces, mapped
     # onto the nodes, become the skeleton's triangles and join the sheet to the curves.
     sheet_of, sheet_pts = sheet_nodes(contracted, f, interior, C.SHEET_CELL)

@@ -195,10 +195,12 @@ def segment_coordinates(nodes: np.ndarray, segments: list[np.ndarray], vertex_no
     order = np.argsort(vertex_node, kind="stable")
     vstart = np.searchsorted(vertex_node[order], np.arange(k + 1))
     for s, seg in enumerate(segments):
+        # The points of the segment's nodes: their ranges of the sorted vertex map, joined.
         members = np.unique(seg)
-        vs = np.concatenate([order[vstart[m]:vstart[m + 1]] for m in members])
-        if len(vs) == 0:
+        lo, size = vstart[members], vstart[members + 1] - vstart[members]
+        if not size.any():
             continue
+        vs = order[np.repeat(lo - (np.cumsum(size) - size), size) + np.arange(size.sum())]
         pts = nodes[seg]
         if len(seg) == 1:
             d = np.linalg.norm(points[vs] - pts[0], axis=1)
@@ -213,8 +215,10 @@ def segment_coordinates(nodes: np.ndarray, segments: list[np.ndarray], vertex_no
                 h = spacing or max(step[step > 0].min() / 8.0, total / 2000.0)
                 # (The shortest edge's step / h is 8 exactly; rounding must not make it 9.)
                 per = np.maximum(np.ceil(step / h - 1e-9).astype(int), 1)
-                u = np.concatenate([np.arange(c) / c for c in per] + [np.array([1.0])])
-                e = np.concatenate([np.full(c, i) for i, c in enumerate(per)] + [[len(step) - 1]])
+                e = np.repeat(np.arange(len(per)), per)
+                first = np.cumsum(per) - per
+                u = np.append((np.arange(len(e)) - first[e]) / per[e], 1.0)
+                e = np.append(e, len(step) - 1)
                 samples = pts[e] + u[:, None] * (pts[e + 1] - pts[e])
                 arc = np.concatenate([[0.0], np.cumsum(step)])
                 sarc = arc[e] + u * step[e]
@@ -309,7 +313,8 @@ class Skeleton:
 
     # --- construction ----------------------------------------------------------------------------
     @classmethod
-    def from_graph(cls, nodes, edges, vertex_node, points, **kw) -> Skeleton:
+    def from_graph(cls, nodes, edges, vertex_node, points, *, coordinates: bool = True,
+                   **kw) -> Skeleton:
         """Build segments, root, hierarchy, radii and vertex coordinates from a node graph.
 
         Parameters
@@ -317,6 +322,11 @@ class Skeleton:
         nodes : (K, 3), edges : (E, 2), vertex_node : (N,)
         points : (N, 3)
             The input vertices (for radii and positions along segments).
+        coordinates : bool
+            Compute ``vertex_segment`` and ``vertex_t`` (the costly part: a projection of every
+            point on its segments). ``False`` leaves them empty, for the intermediate graphs of
+            the clean-up stages, which rebuild the skeleton again; :meth:`with_vertex_map`
+            fills them in.
         """
         nodes = np.asarray(nodes, dtype=np.float64)
         edges = unique_edges(edges)
@@ -336,10 +346,21 @@ class Skeleton:
         root = kw.pop("root", None)
         root = choose_root(nodes, edges) if root is None else int(root)
         segments, parent = orient_segments(segments, root, k)
-        vseg, vt = segment_coordinates(nodes, segments, vertex_node, points)
+        if coordinates:
+            vseg, vt = segment_coordinates(nodes, segments, vertex_node, points)
+        else:
+            vseg, vt = np.zeros(0, np.int64), np.zeros(0)
         return cls(nodes=nodes, edges=edges, vertex_node=vertex_node, radii=radii,
                    segments=tuple(segments), segment_parent=parent, root=root,
                    vertex_segment=vseg, vertex_t=vt, **kw)
+
+    def with_vertex_map(self, vertex_node, points) -> Skeleton:
+        """A copy over the points ``points`` (N, 3), mapped to nodes by ``vertex_node`` (N,),
+        with their segments and positions along them; nodes, edges, segments and radii stay."""
+        vertex_node = np.asarray(vertex_node, dtype=np.int64)
+        vseg, vt = segment_coordinates(self.nodes, list(self.segments), vertex_node,
+                                       np.asarray(points, dtype=np.float64))
+        return replace(self, vertex_node=vertex_node, vertex_segment=vseg, vertex_t=vt)
 
     # --- input / output --------------------------------------------------------------------------
     def to_dict(self) -> dict:

@@ -191,6 +191,9 @@ def test_outliers_are_mapped_and_do_not_break_the_skeleton(capsule_points):
         warnings.simplefilter("ignore")
         skel = jaxskel.skeletonize(pts)
     assert np.isfinite(skel.nodes).all() and skel.vertex_node.shape == (len(pts),)
+    # Every point, outliers included, has its segment and its position along it.
+    assert skel.vertex_segment.shape == skel.vertex_t.shape == (len(pts),)
+    assert skel.vertex_segment.min() >= 0
     assert jaxskel.load(pts).report["outliers"] == 10
     # The capsule keeps its axis, as without the outliers.
     off_axis = np.linalg.norm(skel.nodes[:, 1:], axis=1)
