@@ -3,6 +3,12 @@ low-sampled segment skeleton (seed §3.1).
 
 Skeleton graphs are small (hundreds to a few thousand nodes), so plain Python over nodes is fine
 here; nothing in this module loops over mesh vertices.
+
+The intermediate stages (:func:`recentre`, :func:`densify`, :func:`centre_in_sections`,
+:func:`contain`) return skeletons without ``vertex_segment`` and ``vertex_t``, which cost a
+projection of every vertex and would be rebuilt by the next stage; the pipeline adds them once
+at the end (:meth:`jaxskel.skeleton.Skeleton.with_vertex_map`). :func:`segment_skeleton`,
+a final stage, keeps them.
 """
 
 from __future__ import annotations
