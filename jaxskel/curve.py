@@ -67,9 +67,13 @@ class _Graph:
         alive = np.flatnonzero(self.alive)
         new = np.full(len(self.nodes), -1, dtype=np.int64)
         new[alive] = np.arange(len(alive))
-        edges = [(new[a], new[b]) for a in alive for b in self.adj[a] if a < b]
-        edges = unique_edges(np.array(edges, dtype=np.int64).reshape(-1, 2))
-        return self.nodes[alive], edges, new[into[self.vertex_node]], self.radii[alive]
+        return self.nodes[alive], unique_edges(new[self.edges()]), new[into[self.vertex_node]], \
+            self.radii[alive]
+
+    def edges(self) -> np.ndarray:
+        """(E, 2) int64 current edges ``(a, b)``, ``a < b``, in the original node indices."""
+        return np.array([(a, b) for a in np.flatnonzero(self.alive) for b in self.adj[a] if a < b],
+                        dtype=np.int64).reshape(-1, 2)
 
 
 def merge_close(nodes, edges, vertex_node, radii, relative: float = C.MERGE_RELATIVE,
@@ -196,29 +200,23 @@ def collapse_small_loops(nodes, edges, vertex_node, radii, loops: int):
     mean of its parts.
     """
     from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components, dijkstra
+    from scipy.sparse.csgraph import dijkstra
+
+    from .quality import cycle_rank
 
     g = _Graph(nodes, edges, vertex_node, radii)
     count = np.bincount(g.vertex_node, minlength=len(g.nodes)).astype(np.float64)
-
-    def current_edges():
-        return np.array([(a, b) for a in range(len(g.nodes)) for b in g.adj[a] if a < b],
-                        dtype=np.int64).reshape(-1, 2)
-
+    k = len(g.nodes)
     while True:
-        e = current_edges()
-        n_alive = int(g.alive.sum())
-        if len(e) == 0:
+        e = g.edges()
+        # (Merged nodes stay as isolated rows: each is its own component and adds nothing.)
+        if len(e) == 0 or cycle_rank(k, e) <= loops:
             break
-        k = len(g.nodes)
         length = np.linalg.norm(g.nodes[e[:, 0]] - g.nodes[e[:, 1]], axis=1)
         length = np.maximum(length, 1e-12 * max(float(length.max()), 1e-300))  # kept in CSR
         adj = coo_matrix((np.concatenate([length, length]),
                           (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
                          shape=(k, k)).tocsr()
-        n_comp = connected_components(adj, directed=False)[0] - (k - n_alive)
-        if len(e) - n_alive + n_comp <= loops:
-            break
         # Only edges of the 2-core (what is left once leaves are stripped) lie on cycles.
         core = np.bincount(e.ravel(), minlength=k)
         on = np.ones(len(e), bool)
