@@ -179,6 +179,20 @@ def prune_twigs(nodes, edges, vertex_node, radii, relative: float = C.TWIG_RELAT
     return g.result()
 
 
+def _two_core(k: int, edges: np.ndarray) -> np.ndarray:
+    """(E,) bool: the edges of the 2-core of a graph of ``k`` nodes (what is left once leaves
+    are stripped, repeatedly); only these can lie on cycles."""
+    core = np.bincount(edges.ravel(), minlength=k)
+    on = np.ones(len(edges), bool)
+    while True:
+        leaf = core == 1
+        drop = on & (leaf[edges[:, 0]] | leaf[edges[:, 1]])
+        if not drop.any():
+            return on
+        on &= ~drop
+        core = np.bincount(edges[on].ravel(), minlength=k)
+
+
 def collapse_small_loops(nodes, edges, vertex_node, radii, loops: int):
     """Merge into one node each loop too small to go round a hole, while the graph has more
     than ``loops`` independent cycles.
@@ -217,16 +231,7 @@ def collapse_small_loops(nodes, edges, vertex_node, radii, loops: int):
         adj = coo_matrix((np.concatenate([length, length]),
                           (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
                          shape=(k, k)).tocsr()
-        # Only edges of the 2-core (what is left once leaves are stripped) lie on cycles.
-        core = np.bincount(e.ravel(), minlength=k)
-        on = np.ones(len(e), bool)
-        while True:
-            leaf = core == 1
-            drop = on & (leaf[e[:, 0]] | leaf[e[:, 1]])
-            if not drop.any():
-                break
-            on &= ~drop
-            core = np.bincount(e[on].ravel(), minlength=k)
+        on = _two_core(k, e)
         best = None
         for i in np.flatnonzero(on):
             a, b = (int(v) for v in e[i])
@@ -252,6 +257,97 @@ def collapse_small_loops(nodes, edges, vertex_node, radii, loops: int):
                 g.merge(keep, v, count[keep], count[v])
                 count[keep] += count[v]
     return g.result()
+
+
+def _core_chains(k: int, edges: np.ndarray) -> tuple[list[list[int]], list[list[int]]]:
+    """The chains of the 2-core of a graph of ``k`` nodes: its paths between nodes whose degree
+    (in the whole graph, so that a chain ends wherever any branch meets it) is not 2, end nodes
+    included, each once; and its rings, cycles with no such node (their nodes, in order)."""
+    degree = np.bincount(edges.ravel(), minlength=k)
+    adj: list[list[int]] = [[] for _ in range(k)]
+    for a, b in edges[_two_core(k, edges)].tolist():
+        adj[a].append(b)
+        adj[b].append(a)
+
+    def passes(v: int) -> bool:
+        return len(adj[v]) == 2 and degree[v] == 2
+
+    def walk(start: int, nxt: int) -> list[int]:
+        path, prev, cur = [start], start, nxt
+        while passes(cur) and cur != start:
+            path.append(cur)
+            prev, cur = cur, next(v for v in adj[cur] if v != prev)
+        return path + [cur]
+
+    chains, seen = [], set()
+    for a in (v for v in range(k) if adj[v] and not passes(v)):
+        for b in adj[a]:
+            chain = walk(a, b)
+            key = (min(chain[0], chain[-1]), max(chain[0], chain[-1]), min(chain[1], chain[-2]))
+            if key not in seen:
+                seen.add(key)
+                chains.append(chain)
+    on_chain = {v for c in chains for v in c}
+    rings = []
+    for v in range(k):
+        if adj[v] and v not in on_chain:
+            ring = walk(v, adj[v][0])[:-1]
+            on_chain.update(ring)
+            rings.append(ring)
+    return chains, rings
+
+
+def cut_weak_loops(nodes, edges, vertex_node, radii, clearance, loops: int):
+    """Remove chains of loops, least clear of the solid's surface first, while the graph has
+    more than ``loops`` independent cycles.
+
+    A skeleton has no more independent cycles than its solid has handles (a curve skeleton is
+    homotopy equivalent to its shape), so a loop beyond the solid's genus that stays inside it
+    is an artefact: two branches of a noisy scan's sheet (a palm) that the surgery left side by
+    side. Each round takes the chains of the 2-core (:func:`_core_chains`: paths between nodes
+    where a branch meets it) and removes the one whose interior nodes lie closest, on average,
+    to the solid's surface: its interior nodes go, their vertices to the nearer end along the
+    chain (a loop hanging from one node goes into it); a chain of one edge loses the edge, and a
+    ring with no branch opens at its least clear edge. Apart from the ring, no stub is left
+    to prune. Departure from the seed, whose surgery keeps every loop
+    of its triangulation.
+
+    Parameters
+    ----------
+    nodes : (K, 3), edges : (E, 2), vertex_node : (N,), radii : (K,)
+        The skeleton graph.
+    clearance : (K,) float
+        Each node's distance to the solid's surface (0 outside), in the nodes' units.
+    loops : int
+        The genus of the solid.
+
+    Returns ``(nodes, edges, vertex_node, radii), cut``, ``cut`` the number of chains removed.
+    """
+    from .quality import cycle_rank
+
+    g = _Graph(nodes, edges, vertex_node, radii)
+    clearance = np.asarray(clearance, dtype=np.float64)
+    k = len(g.nodes)
+    cut = 0
+    while True:
+        e = g.edges()
+        if len(e) == 0 or cycle_rank(k, e) <= loops:
+            break
+        chains, rings = _core_chains(k, e)
+        for ring in rings:  # opened at its least clear edge
+            i = int(np.argmin(clearance[ring] + clearance[np.roll(ring, -1)]))
+            chains.append([ring[i], ring[(i + 1) % len(ring)]])
+        best = min(chains, key=lambda c: (float(np.mean(clearance[c[1:-1] if len(c) > 2 else c])),
+                                          min(c)))
+        inner = best[1:-1]
+        if len(inner) == 0:
+            g.adj[best[0]].discard(best[1])
+            g.adj[best[1]].discard(best[0])
+        half = (len(inner) + 1) // 2
+        for i, v in enumerate(inner):
+            g.remove(v, best[0] if i < half else best[-1])
+        cut += 1
+    return g.result(), cut
 
 
 def _douglas_peucker(points: np.ndarray, tol: np.ndarray, keep_extra) -> np.ndarray:
@@ -906,6 +1002,6 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
     return out, int(moved.sum())
 
 
-__all__ = ["centre_in_sections", "clear_segments", "collapse_small_loops", "contain", "densify",
-           "inside_paths", "inward_midpoints", "merge_close", "prune_twigs", "recentre",
-           "segment_skeleton", "trace_segments"]
+__all__ = ["centre_in_sections", "clear_segments", "collapse_small_loops", "contain",
+           "cut_weak_loops", "densify", "inside_paths", "inward_midpoints", "merge_close",
+           "prune_twigs", "recentre", "segment_skeleton", "trace_segments"]

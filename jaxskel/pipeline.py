@@ -19,6 +19,7 @@ from .curve import (
     centre_in_sections,
     collapse_small_loops,
     contain,
+    cut_weak_loops,
     densify,
     merge_close,
     prune_twigs,
@@ -234,6 +235,16 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
         centred, contained = contain(centred, points, solid_vertices, solid_inward, tree,
                                      C.CONTAIN_SPACING * graph.diagonal, loops=loops)
         info.update(contained)
+        if loops is not None and centred.cycle_rank > loops and graph.report.get("smoothing_steps"):
+            # Loops beyond the solid's genus that stay inside it (side by side branches of a
+            # noisy palm's sheet): the chains least clear of the surface go. Only on noisy
+            # scans: the closing of a clean sampling can fill real holes narrower than its band
+            # (featuretype.STL, genus 9: the closing's genus 3, and this cut took its skeleton
+            # from 11 loops to 3).
+            clear = cKDTree(solid_vertices).query(centred.nodes)[0] * tree.inside(centred.nodes)
+            (n, e, vn, _), info["cut_chains"] = cut_weak_loops(
+                centred.nodes, centred.edges, centred.vertex_node, centred.radii, clear, loops)
+            centred = Skeleton.from_graph(n, e, vn, points, coordinates=False)
     return centred
 
 

@@ -236,6 +236,17 @@ def test_noisy_scans_are_smoothed_and_centred_in_the_solid_they_fit(noise, solid
         assert d["cloud_surface_genus"] == 0
 
 
+def test_loops_the_solid_does_not_have_are_cut_where_least_clear():
+    # The noisy hand of the second draw: its palm contracts to a sheet, whose surgery leaves a
+    # loop inside the solid (genus 0); it had 6 leaves and cycle rank 1 before the cut.
+    fig = shapes.hand()
+    skel = jaxskel.skeletonize(fig.scan(5000, noise=0.01, seed=1))
+    d = skel.diagnostics
+    assert d["cloud_surface_genus"] == 0 and d["cut_chains"] >= 1
+    row = quality.summarize(fig.vertices, fig.faces, skel.nodes, skel.edges)
+    assert row["cycle_rank"] == 0 and row["leaves"] == 6
+
+
 def test_noisy_cloud_is_finite_with_the_right_leaves():
     fig = shapes.cylinder()
     skel = jaxskel.skeletonize(fig.scan(2500, noise=0.005))
