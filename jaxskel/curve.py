@@ -297,55 +297,87 @@ def _core_chains(k: int, edges: np.ndarray) -> tuple[list[list[int]], list[list[
     return chains, rings
 
 
-def cut_weak_loops(nodes, edges, vertex_node, radii, clearance, loops: int):
-    """Remove chains of loops, least clear of the solid's surface first, while the graph has
-    more than ``loops`` independent cycles.
+def _redundancy(nodes: np.ndarray, chain: list[int], tree, alive: np.ndarray) -> float:
+    """Mean distance from a chain's interior nodes (or its one edge's midpoint) to the nearest
+    node not on it; ``tree`` is a KD-tree over ``nodes[alive]``."""
+    q = nodes[chain[1:-1]] if len(chain) > 2 else nodes[chain].mean(axis=0)[None]
+    dist, idx = tree.query(q, k=min(len(chain) + 1, len(alive)))
+    dist, idx = dist.reshape(len(q), -1), idx.reshape(len(q), -1)
+    off = ~np.isin(alive[idx], chain)
+    near = np.where(off.any(axis=1), dist[np.arange(len(q)), off.argmax(axis=1)], np.inf)
+    return float(np.mean(near))
+
+
+def cut_redundant_loops(nodes, edges, vertex_node, radii, loops: int):
+    """Remove chains of loops that run alongside the rest of the skeleton, most redundant
+    first, while the graph has more than ``loops`` independent cycles.
 
     A skeleton has no more independent cycles than its solid has handles (a curve skeleton is
     homotopy equivalent to its shape), so a loop beyond the solid's genus that stays inside it
-    is an artefact: two branches of a noisy scan's sheet (a palm) that the surgery left side by
-    side. Each round takes the chains of the 2-core (:func:`_core_chains`: paths between nodes
-    where a branch meets it) and removes the one whose interior nodes lie closest, on average,
-    to the solid's surface: its interior nodes go, their vertices to the nearer end along the
-    chain (a loop hanging from one node goes into it); a chain of one edge loses the edge, and a
-    ring with no branch opens at its least clear edge. Apart from the ring, no stub is left
-    to prune. Departure from the seed, whose surgery keeps every loop
-    of its triangulation.
+    is an artefact: two branches that the surgery of a noisy scan's sheet (a palm) left side
+    by side, or a rung between the two strands of a limb it folded. Each round takes the chains
+    of the 2-core (:func:`_core_chains`: paths between nodes where a branch meets it) and
+    removes the one whose nodes lie nearest, on average, to nodes of the rest of the graph:
+    its interior nodes go, their vertices to the nearer end along the chain; a chain of one
+    edge loses the edge (its midpoint measured), and a ring with no branch opens at its edge
+    nearest the rest. A loop hanging from one node is a limb that the surgery folded into two
+    strands (a finger of the noisy hand of the third draw): the longer strand up to the fold,
+    the node farthest from the junction, stays and becomes the limb, and the other strand's
+    vertices go to its nearest nodes. Removing the chain nearest the solid's surface instead
+    took that hand the finger.
+    Departure from the seed, whose surgery keeps every loop of its triangulation.
 
     Parameters
     ----------
     nodes : (K, 3), edges : (E, 2), vertex_node : (N,), radii : (K,)
         The skeleton graph.
-    clearance : (K,) float
-        Each node's distance to the solid's surface (0 outside), in the nodes' units.
     loops : int
         The genus of the solid.
 
     Returns ``(nodes, edges, vertex_node, radii), cut``, ``cut`` the number of chains removed.
     """
+    from scipy.spatial import cKDTree
+
     from .quality import cycle_rank
 
     g = _Graph(nodes, edges, vertex_node, radii)
-    clearance = np.asarray(clearance, dtype=np.float64)
     k = len(g.nodes)
     cut = 0
     while True:
         e = g.edges()
         if len(e) == 0 or cycle_rank(k, e) <= loops:
             break
+        alive = np.flatnonzero(g.alive)
+        tree = cKDTree(g.nodes[alive])
         chains, rings = _core_chains(k, e)
-        for ring in rings:  # opened at its least clear edge
-            i = int(np.argmin(clearance[ring] + clearance[np.roll(ring, -1)]))
-            chains.append([ring[i], ring[(i + 1) % len(ring)]])
-        best = min(chains, key=lambda c: (float(np.mean(clearance[c[1:-1] if len(c) > 2 else c])),
-                                          min(c)))
+
+        def redundancy(chain: list[int], tree=tree, alive=alive) -> float:
+            return _redundancy(g.nodes, chain, tree, alive)
+
+        for ring in rings:  # opened at its edge nearest the rest
+            pairs = [[ring[i], ring[(i + 1) % len(ring)]] for i in range(len(ring))]
+            chains.append(min(pairs, key=lambda c: (redundancy(c), min(c))))
+        best = min(chains, key=lambda c: (redundancy(c), min(c)))
         inner = best[1:-1]
         if len(inner) == 0:
             g.adj[best[0]].discard(best[1])
             g.adj[best[1]].discard(best[0])
-        half = (len(inner) + 1) // 2
-        for i, v in enumerate(inner):
-            g.remove(v, best[0] if i < half else best[-1])
+        elif best[0] == best[-1] and len(inner) >= 2:
+            # A loop hanging from one node: a limb folded into two strands. The longer strand
+            # up to the fold (the node farthest from the junction) stays, and the other's
+            # vertices go to its nearest nodes.
+            fold = int(np.argmax(np.linalg.norm(g.nodes[inner] - g.nodes[best[0]], axis=1)))
+            sides = [inner[:fold + 1], inner[fold:][::-1]]
+            arc = [float(np.linalg.norm(np.diff(g.nodes[[best[0], *side]], axis=0),
+                                        axis=1).sum()) for side in sides]
+            keep, drop = (sides[0], sides[1]) if arc[0] >= arc[1] else (sides[1], sides[0])
+            near = cKDTree(g.nodes[keep]).query(g.nodes[drop[:-1]])[1] if len(drop) > 1 else []
+            for v, j in zip(drop[:-1], near, strict=True):
+                g.remove(v, keep[int(j)])
+        else:
+            half = (len(inner) + 1) // 2
+            for i, v in enumerate(inner):
+                g.remove(v, best[0] if i < half else best[-1])
         cut += 1
     return g.result(), cut
 
@@ -1003,5 +1035,5 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
 
 
 __all__ = ["centre_in_sections", "clear_segments", "collapse_small_loops", "contain",
-           "cut_weak_loops", "densify", "inside_paths", "inward_midpoints", "merge_close",
+           "cut_redundant_loops", "densify", "inside_paths", "inward_midpoints", "merge_close",
            "prune_twigs", "recentre", "segment_skeleton", "trace_segments"]

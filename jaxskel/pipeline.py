@@ -19,7 +19,7 @@ from .curve import (
     centre_in_sections,
     collapse_small_loops,
     contain,
-    cut_weak_loops,
+    cut_redundant_loops,
     densify,
     merge_close,
     prune_twigs,
@@ -121,7 +121,7 @@ def _solid(graph: MeshGraph, info: dict):
     # does not have (a quadruped's legs joined: 1 of 39 noisy scans): its closing's genus
     # bounds the loops there too.
     surface = cloud_surface(graph.positions @ graph.axes, graph.faces)
-    genus = None if surface is None else euler_genus(surface[1])
+    genus = None if surface is None else surface.genus
     if genus is not None:
         info["cloud_surface_genus"] = genus
     if trusted:
@@ -129,7 +129,7 @@ def _solid(graph: MeshGraph, info: dict):
     info["cloud_surface"] = surface is not None
     if surface is None:
         return None
-    sv, sf = graph.to_input_units(surface[0] @ graph.axes.T), surface[1]
+    sv, sf = graph.to_input_units(surface.vertices @ graph.axes.T), surface.faces
     return FaceTree(sv, sf), sv, -vertex_normals(sv, sf), genus
 
 
@@ -237,13 +237,12 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
         info.update(contained)
         if loops is not None and centred.cycle_rank > loops and graph.report.get("smoothing_steps"):
             # Loops beyond the solid's genus that stay inside it (side by side branches of a
-            # noisy palm's sheet): the chains least clear of the surface go. Only on noisy
-            # scans: the closing of a clean sampling can fill real holes narrower than its band
+            # noisy palm's sheet): the most redundant chains go. Only on noisy scans: the
+            # closing of a clean sampling can fill real holes narrower than its band
             # (featuretype.STL, genus 9: the closing's genus 3, and this cut took its skeleton
             # from 11 loops to 3).
-            clear = cKDTree(solid_vertices).query(centred.nodes)[0] * tree.inside(centred.nodes)
-            (n, e, vn, _), info["cut_chains"] = cut_weak_loops(
-                centred.nodes, centred.edges, centred.vertex_node, centred.radii, clear, loops)
+            (n, e, vn, _), info["cut_chains"] = cut_redundant_loops(
+                centred.nodes, centred.edges, centred.vertex_node, centred.radii, loops)
             centred = Skeleton.from_graph(n, e, vn, points, coordinates=False)
     return centred
 

@@ -27,12 +27,15 @@ leak or vanish, and then their points lie far from the surface.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from . import constants as C
 from .errors import InputError
+from .quality import euler_genus
 from .shapes import grid_layout, implicit_mesh
 
 
@@ -82,6 +85,15 @@ def _triangle_samples(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.einsum("sk,fkd->fsd", bary, vertices[faces]).reshape(-1, 3)
 
 
+class Surface(NamedTuple):
+    """A closed triangle surface: ``vertices (m, 3)``, outward ``faces (F, 3)``, and the genus
+    of the solid it bounds, counting only handles thicker than a grid cell."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    genus: int
+
+
 def cloud_surface(vertices: np.ndarray, faces: np.ndarray, *, band: float = C.SURFACE_BAND,
                   max_cells: int = C.SURFACE_MAX_CELLS):
     """A closed triangle surface around a cloud and its triangulation D, or None where it does
@@ -104,14 +116,15 @@ def cloud_surface(vertices: np.ndarray, faces: np.ndarray, *, band: float = C.SU
 
     Returns
     -------
-    (vertices (m, 3), faces (F', 3)) or None
-        Outward-facing triangles in the points' frame and units; None when there is no closed
-        surface, when more than ``1 − SURFACE_FIT`` of the surface's vertices lie farther than
-        ``SURFACE_FIT_BANDS`` · r from the points, or of the points from its vertices, or when
-        the points' depths spread (interquartile range) over more than ``SURFACE_MAX_SPREAD`` ·
-        r: noise that wide leaves lumps in the surface as large as the noise (on the Y with
-        noise of 3% of the diagonal, 0.73 r, centring on it took the median centredness from
-        0.078 to 0.108; at 1%, 0.15-0.25 r, and 2%, 0.48 r, it helps).
+    Surface or None
+        Outward-facing triangles in the points' frame and units, and the genus (see the
+        comment at its count); None when there is no closed surface, when more than
+        ``1 − SURFACE_FIT`` of the surface's vertices lie farther than ``SURFACE_FIT_BANDS`` · r
+        from the points, or of the points from its vertices, or when the points' depths spread
+        (interquartile range) over more than ``SURFACE_MAX_SPREAD`` · r: noise that wide leaves
+        lumps in the surface as large as the noise (on the Y with noise of 3% of the diagonal,
+        0.73 r, centring on it took the median centredness from 0.078 to 0.108; at 1%,
+        0.15-0.25 r, and 2%, 0.48 r, it helps).
     """
     points = np.asarray(vertices, np.float64)
     faces = np.asarray(faces, np.int64).reshape(-1, 3)
@@ -147,7 +160,20 @@ def cloud_surface(vertices: np.ndarray, faces: np.ndarray, *, band: float = C.SU
     near_surface = cKDTree(v).query(points)[0] <= C.SURFACE_FIT_BANDS * r
     if near_points.mean() < C.SURFACE_FIT or near_surface.mean() < C.SURFACE_FIT:
         return None
-    return v, f
+    # A handle whose material is thinner than a cell (a tunnel through the webbing that fills
+    # the gap between two noisy fingers) is gone from the solid eroded by one cell; erosion can
+    # also open new tunnels through thin walls, so the genus is the smaller of the two. On the
+    # 39 noisy scans of the generated figures, 4 closings had a handle the figure has not (the
+    # hand of two draws, the quadruped and the Y of one each); with this count 1 (the hand of
+    # the first draw), and no closing lost a handle the figure has.
+    genus = euler_genus(f)
+    if genus > 0:
+        try:
+            genus = min(genus, euler_genus(
+                implicit_mesh(lambda q: level + cell - depth(q), lo, hi, resolution)[1]))
+        except InputError:
+            pass
+    return Surface(v, f, genus)
 
 
-__all__ = ["closing_depth", "cloud_surface"]
+__all__ = ["Surface", "closing_depth", "cloud_surface"]

@@ -236,11 +236,13 @@ def test_noisy_scans_are_smoothed_and_centred_in_the_solid_they_fit(noise, solid
         assert d["cloud_surface_genus"] == 0
 
 
-def test_loops_the_solid_does_not_have_are_cut_where_least_clear():
-    # The noisy hand of the second draw: its palm contracts to a sheet, whose surgery leaves a
-    # loop inside the solid (genus 0); it had 6 leaves and cycle rank 1 before the cut.
+@pytest.mark.parametrize("seed", [1, 2])
+def test_loops_the_solid_does_not_have_lose_their_redundant_chain(seed):
+    # Noisy hands whose palm contracts to a sheet: the surgery leaves a loop inside the solid
+    # (genus 0), two branches side by side on the second draw (6 leaves, cycle rank 1 before
+    # the cut), a finger folded into two strands on the third (5 leaves, cycle rank 1).
     fig = shapes.hand()
-    skel = jaxskel.skeletonize(fig.scan(5000, noise=0.01, seed=1))
+    skel = jaxskel.skeletonize(fig.scan(5000, noise=0.01, seed=seed))
     d = skel.diagnostics
     assert d["cloud_surface_genus"] == 0 and d["cut_chains"] >= 1
     row = quality.summarize(fig.vertices, fig.faces, skel.nodes, skel.edges)

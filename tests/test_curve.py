@@ -81,43 +81,50 @@ def test_collapse_small_loops_merges_knots_and_keeps_loops_round_holes():
     assert np.bincount(e.ravel())[v[12]] == 2
 
 
-def test_cut_weak_loops_removes_the_least_clear_chain_and_leaves_no_stub():
-    from jaxskel.curve import cut_weak_loops
+def test_cut_redundant_loops_removes_the_chain_alongside_the_rest():
+    from jaxskel.curve import cut_redundant_loops
     from jaxskel.quality import cycle_rank, leaf_count
 
     # Two junctions joined by two chains (a spurious loop), each junction with a limb, and a
-    # ring hanging from one limb's end by a chain node with a branch (a loop with a twig).
-    nodes = np.array([[0, 0, 0], [4, 0, 0],                      # 0, 1: junctions
-                      [1, 1, 0], [2, 1, 0], [3, 1, 0],           # 2-4: upper chain
-                      [1, -1, 0], [2, -1, 0], [3, -1, 0],        # 5-7: lower chain
-                      [-2, 0, 0], [6, 0, 0]], dtype=float)       # 8, 9: limb ends
+    # third limb running just below the lower chain, which therefore duplicates it.
+    nodes = np.array([[0, 0, 0], [4, 0, 0],                         # 0, 1: junctions
+                      [1, 1, 0], [2, 1, 0], [3, 1, 0],              # 2-4: upper chain
+                      [1, -0.3, 0], [2, -0.3, 0], [3, -0.3, 0],     # 5-7: lower chain
+                      [-2, 0, 0], [6, 0, 0],                        # 8, 9: limb ends
+                      [1, -0.5, 0], [2, -0.5, 0], [3, -0.5, 0]])    # 10-12: the third limb
     edges = np.array([(0, 2), (2, 3), (3, 4), (4, 1), (0, 5), (5, 6), (6, 7), (7, 1),
-                      (0, 8), (1, 9)])
-    clear = np.ones(len(nodes))
-    clear[[5, 6, 7]] = 0.2  # the lower chain runs close to the surface
+                      (0, 8), (1, 9), (0, 10), (10, 11), (11, 12)])
     vn = np.arange(len(nodes))
-    (n, e, v, _), cut = cut_weak_loops(nodes, edges, vn, np.ones(len(nodes)), clear, 0)
-    assert cut == 1 and cycle_rank(len(n), e) == 0 and leaf_count(len(n), e) == 2
-    assert len(n) == 7 and v.max() < 7
+    ones = np.ones(len(nodes))
+    (n, e, v, _), cut = cut_redundant_loops(nodes, edges, vn, ones, 0)
+    assert cut == 1 and cycle_rank(len(n), e) == 0 and leaf_count(len(n), e) == 3
+    assert len(n) == 10 and v.max() < 10
     # The upper chain stays; the lower chain's vertices went to the junctions at its ends.
     assert {tuple(p) for p in n[v[[2, 3, 4]]]} == {(1, 1, 0), (2, 1, 0), (3, 1, 0)}
     assert {tuple(p) for p in n[v[[5, 6, 7]]]} <= {(0, 0, 0), (4, 0, 0)}
     # With the loop allowed, nothing changes.
-    (n, e, _, _), cut = cut_weak_loops(nodes, edges, vn, np.ones(len(nodes)), clear, 1)
+    (n, e, _, _), cut = cut_redundant_loops(nodes, edges, vn, ones, 1)
     assert cut == 0 and len(n) == len(nodes) and len(e) == len(edges)
-    # A ring alone opens at its least clear edge; a ring on a stem (a lollipop) goes into the
-    # stem's end.
+    # A ring alone opens at its edge nearest the rest (a node by edge 4-5).
     t = np.linspace(0, 2 * np.pi, 8, endpoint=False)
-    ring = np.concatenate([np.stack([np.cos(t), np.sin(t), np.zeros(8)], 1), [[2.0, 0, 0]]])
+    ring = np.stack([np.cos(t), np.sin(t), np.zeros(8)], 1)
+    ring = np.concatenate([ring, [0.8 * (ring[4] + ring[5]) / 2]])
     redges = np.array([(i, (i + 1) % 8) for i in range(8)])
-    rclear = np.ones(9)
-    rclear[[4, 5]] = 0.1
-    (n, e, _, _), cut = cut_weak_loops(ring, redges, np.arange(9), np.ones(9), rclear, 0)
+    (n, e, _, _), cut = cut_redundant_loops(ring, redges, np.arange(9), np.ones(9), 0)
     assert cut == 1 and cycle_rank(len(n), e) == 0 and len(n) == 9
     assert {tuple(x) for x in e.tolist()} == {tuple(sorted(x)) for x in redges.tolist()} - {(4, 5)}
-    stem = np.concatenate([redges, [(0, 8)]])
-    (n, e, v, _), cut = cut_weak_loops(ring, stem, np.arange(9), np.ones(9), rclear, 0)
-    assert cut == 1 and len(n) == 2 and len(e) == 1 and set(v[:8].tolist()) == {v[0]}
+    # A limb folded into two strands (a loop hanging from its junction): the longer strand up
+    # to the fold stays, as a limb with its leaf at the fold.
+    up = [[1, 0.1, 0], [2, 0.4, 0], [3, 0.1, 0], [4, 0.4, 0]]  # the longer, zigzagging
+    down = [[x, -0.1, 0] for x in (3.2, 2.2, 1.2)]
+    hair = np.array([[0, 0, 0], [-2, 0, 0], *up, [5, 0, 0], *down], dtype=float)
+    path = [0, 2, 3, 4, 5, 6, 7, 8, 9, 0]
+    hedges = np.array([(0, 1)] + list(zip(path[:-1], path[1:], strict=True)))
+    (n, e, v, _), cut = cut_redundant_loops(hair, hedges, np.arange(10), np.ones(10), 0)
+    assert cut == 1 and cycle_rank(len(n), e) == 0 and leaf_count(len(n), e) == 2
+    assert len(n) == 7 and {tuple(p) for p in n} == {tuple(p) for p in hair[:7]}
+    # The dropped strand's vertices went to the nearest nodes of the kept one.
+    np.testing.assert_allclose(n[v[7:]][:, 0], [3, 2, 1])
 
 
 def test_recentre_moves_zigzag_onto_axis():

@@ -25,8 +25,8 @@ def surface_of(points):
 
 @pytest.mark.parametrize("noise", [0.0, 0.01, 0.03])
 def test_scan_of_a_torus_gives_a_closed_torus(torus, noise):
-    v, f = surface_of(torus.scan(3000, noise=noise))
-    assert quality.is_closed_manifold(f) and quality.genus(f, len(v)) == 1
+    v, f, genus = surface_of(torus.scan(3000, noise=noise))
+    assert quality.is_closed_manifold(f) and quality.genus(f, len(v)) == 1 and genus == 1
     tree = FaceTree(v, f)
     # The core circle is inside; the hole's centre and a point beyond the rim are not.
     core = torus.axes[0]
@@ -40,15 +40,15 @@ def test_the_surface_runs_through_the_middle_of_the_noise(torus):
     # On a noisy scan the closing's own surface is at the outermost points; the surface
     # returned is at the points' median depth, so about half of them are inside it.
     pts = torus.scan(3000, noise=0.03)
-    v, f = surface_of(pts)
+    v, f, _ = surface_of(pts)
     share = float(FaceTree(v, f).inside(pts).mean())
     assert 0.35 < share < 0.65
 
 
 def test_the_surface_does_not_depend_on_units(torus):
     pts = torus.scan(2000, noise=0.01)
-    v1, f1 = surface_of(pts)
-    v2, f2 = surface_of(pts * 1000.0)
+    v1, f1, _ = surface_of(pts)
+    v2, f2, _ = surface_of(pts * 1000.0)
     assert len(f1) == len(f2)
     assert np.allclose(v1 * 1000.0, v2, atol=1e-6 * 1000.0)
 
@@ -80,3 +80,14 @@ def test_depth_is_zero_outside_and_grows_inwards():
     depth = closing_depth(pts, 0.15, lo, hi, 48)
     d = depth(np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [1.5, 1.5, 1.5]]))
     assert d[2] == 0.0 and d[0] > d[1] > 0.15
+
+
+def test_a_handle_thinner_than_a_cell_does_not_count():
+    # The noisy hand of the third draw: its closing fills the gap between two finger roots
+    # with a web that a tunnel runs through (a handle of the surface), which an erosion by one
+    # cell removes; the handle of a torus stays.
+    g = jaxskel.load(shapes.hand().scan(5000, noise=0.01, seed=2))
+    s = cloud_surface(g.positions @ g.axes, g.faces)
+    assert quality.euler_genus(s.faces) == 1 and s.genus == 0
+    g = jaxskel.load(shapes.torus(resolution=40).scan(3000, noise=0.01))
+    assert cloud_surface(g.positions @ g.axes, g.faces).genus == 1
