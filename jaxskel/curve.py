@@ -260,40 +260,21 @@ def collapse_small_loops(nodes, edges, vertex_node, radii, loops: int):
 
 
 def _core_chains(k: int, edges: np.ndarray) -> tuple[list[list[int]], list[list[int]]]:
-    """The chains of the 2-core of a graph of ``k`` nodes: its paths between nodes whose degree
-    (in the whole graph, so that a chain ends wherever any branch meets it) is not 2, end nodes
-    included, each once; and its rings, cycles with no such node (their nodes, in order)."""
+    """The chains of the 2-core of a graph of ``k`` nodes: the segments of the whole graph
+    (:func:`~jaxskel.skeleton.trace_segments`: paths between nodes of degree other than 2, so
+    that a chain ends wherever any branch meets it) whose edges lie on the core; and its rings,
+    cycles with no such node (their nodes, in order, the first not repeated)."""
+    on = _two_core(k, edges)
+    core = {(int(a), int(b)) for a, b in edges[on]}
     degree = np.bincount(edges.ravel(), minlength=k)
-    adj: list[list[int]] = [[] for _ in range(k)]
-    for a, b in edges[_two_core(k, edges)].tolist():
-        adj[a].append(b)
-        adj[b].append(a)
-
-    def passes(v: int) -> bool:
-        return len(adj[v]) == 2 and degree[v] == 2
-
-    def walk(start: int, nxt: int) -> list[int]:
-        path, prev, cur = [start], start, nxt
-        while passes(cur) and cur != start:
-            path.append(cur)
-            prev, cur = cur, next(v for v in adj[cur] if v != prev)
-        return path + [cur]
-
-    chains, seen = [], set()
-    for a in (v for v in range(k) if adj[v] and not passes(v)):
-        for b in adj[a]:
-            chain = walk(a, b)
-            key = (min(chain[0], chain[-1]), max(chain[0], chain[-1]), min(chain[1], chain[-2]))
-            if key not in seen:
-                seen.add(key)
-                chains.append(chain)
-    on_chain = {v for c in chains for v in c}
-    rings = []
-    for v in range(k):
-        if adj[v] and v not in on_chain:
-            ring = walk(v, adj[v][0])[:-1]
-            on_chain.update(ring)
-            rings.append(ring)
+    chains, rings = [], []
+    for seg in trace_segments(k, edges):
+        if len(seg) < 2 or (min(seg[0], seg[1]), max(seg[0], seg[1])) not in core:
+            continue  # (a chain is on the core whole or not at all)
+        if seg[0] == seg[-1] and degree[seg[0]] == 2:
+            rings.append(seg[:-1].tolist())
+        else:
+            chains.append(seg.tolist())
     return chains, rings
 
 

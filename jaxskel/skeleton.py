@@ -303,13 +303,9 @@ class Skeleton:
             from .sheet import first_betti
 
             return first_betti(len(self.nodes), self.edges, self.faces)
-        k = len(self.nodes)
-        if k == 0:
-            return 0
-        adj = sp.coo_matrix((np.ones(len(self.edges)), (self.edges[:, 0], self.edges[:, 1])),
-                            shape=(k, k)) if len(self.edges) else sp.eye(k)
-        c = connected_components(adj, directed=False)[0]
-        return int(len(self.edges) - k + c)
+        from .quality import cycle_rank
+
+        return cycle_rank(len(self.nodes), self.edges)
 
     # --- construction ----------------------------------------------------------------------------
     @classmethod
