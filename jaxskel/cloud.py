@@ -81,9 +81,12 @@ def _orient(x: np.ndarray, normals: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """Flip normals to agree along a minimum spanning tree of the kNN graph, outwards.
 
     The tree weight of a neighbour pair is ``1 − |n_i·n_j|`` (Hoppe et al.): orientation spreads
-    first along flat parts. In each connected component the root is the point furthest along
-    +x, whose normal is made to point along +x (outwards at an extreme point). The sign of every
-    point is the product of the relative flips on its tree path to the root, by pointer jumping.
+    first along flat parts. In each connected component the root is the point furthest from the
+    component's centroid, whose normal is made to point away from it (outwards at an extreme
+    point; a choice that turns with the points, where the furthest along +x did not: on a noisy
+    quadruped a rotation moved the root, and the tree's path from there flipped every normal).
+    The sign of every point is the product of the relative flips on its tree path to the root,
+    by pointer jumping.
     """
     n, k = idx.shape
     rows = np.repeat(np.arange(n), k)
@@ -95,7 +98,11 @@ def _orient(x: np.ndarray, normals: np.ndarray, idx: np.ndarray) -> np.ndarray:
     tree = minimum_spanning_tree(graph)
     tree = tree.maximum(tree.T)
     ncomp, label = connected_components(tree, directed=False)
-    order = np.lexsort((np.arange(n), -x[:, 0], label))  # per component, largest x first
+    count = np.bincount(label, minlength=ncomp)[:, None]
+    centroid = np.stack([np.bincount(label, x[:, d], ncomp) for d in range(3)], 1) / count
+    out = x - centroid[label]
+    reach = np.einsum("nd,nd->n", out, out)
+    order = np.lexsort((np.arange(n), -reach, label))  # per component, furthest first
     first = np.concatenate([[True], label[order][1:] != label[order][:-1]])
     roots = order[first]
     # One breadth-first search from an extra vertex n joined to every component's root.
@@ -104,10 +111,10 @@ def _orient(x: np.ndarray, normals: np.ndarray, idx: np.ndarray) -> np.ndarray:
     _, pred = breadth_first_order(tree, n, directed=False, return_predecessors=True)
     parent = pred[:n].copy()
     parent[roots] = roots
-    # Sign of each point relative to its parent; roots absolute, against +x.
+    # Sign of each point relative to its parent; roots absolute, away from their centroid.
     sign = np.sign(np.einsum("nd,nd->n", normals, normals[parent]))
     sign[sign == 0] = 1.0
-    sign[roots] = np.where(normals[roots, 0] < 0, -1.0, 1.0)
+    sign[roots] = np.where(np.einsum("nd,nd->n", normals[roots], out[roots]) < 0, -1.0, 1.0)
     # Pointer jumping: while a point's ancestor is not final, take over its sign (relative
     # to the ancestor's own ancestor) and jump; once the ancestor is final, so is the point.
     final = parent == np.arange(n)
@@ -314,6 +321,17 @@ def local_rings(uv: np.ndarray, mask: np.ndarray):
     return order, size, closed
 
 
+def canonical_order(x: np.ndarray) -> np.ndarray:
+    """(n,) the rows of ``x`` (n, 3) by their distance from its centroid (ties by index).
+
+    The cloud's graph takes its vertices in this order rather than the input's. Everything
+    downstream that follows the order (the multigrid's aggregation, float32 sums, CG stopped
+    at a tolerance) then sees the same numbers for every order of the same points, and the
+    key, a distance, does not change with units or rigid motion.
+    """
+    return np.argsort(np.linalg.norm(x - x.mean(axis=0), axis=1), kind="stable")
+
+
 def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int | None = None,
                 input_points=None, vertex_of_input=None, report: dict | None = None):
     """Fixed neighbourhoods of a point cloud, as a :class:`~jaxskel.meshgraph.MeshGraph`.
@@ -418,6 +436,12 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
         of_point = index[remap][of_point]
         keep, x, n = keep[inlier], x[inlier], len(inlier)
         idx = cKDTree(x).query(x, k=k + 1)[1]
+    # From here on the points are in a canonical order (welding, subsampling and the outlier
+    # test do not depend on the order).
+    order = canonical_order(x)
+    rank = np.empty(n, dtype=np.int64)
+    rank[order] = np.arange(n)
+    x, keep, idx, of_point = x[order], keep[order], rank[idx[order]], rank[of_point]
     idx = idx[:, 1:]
     smoothed = 0
     if variation is not None and variation > C.CLOUD_NOISY_VARIATION:
@@ -497,8 +521,11 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
     # rings of neighbouring points disagree a little, so per-ring weights give a non-symmetric
     # L, and CG on its normal equations needs 4× the iterations (measured: 84-106 against
     # 17-24 per solve on a 5k-point capsule). On D the operator is a mesh's: symmetric.
+    # Every triangle of D at an edge counts (a noisy scan's D has up to 7 at 1% of its edges):
+    # keeping the first four in face order made the weights, and the skeleton, follow the
+    # order of the points.
     ring, ring_mask, opposite, opposite_mask, ring_bias = neighbourhoods(
-        n, faces, extra.reshape(-1, 2), C.BRIDGE_WEIGHT)
+        n, faces, extra.reshape(-1, 2), C.BRIDGE_WEIGHT, max_opposites=None)
 
     info = {
         "cloud": True, "closed": False,

@@ -24,8 +24,9 @@ from . import constants as C
 from .errors import InputError
 from .io import read, unique_rows, unique_values
 
-#: At most this many triangles per edge contribute opposite angles; the rest of a non-manifold
-#: fan is ignored (such inputs are better served by the point path).
+#: On a mesh, at most this many triangles per edge contribute opposite angles; the rest of a
+#: non-manifold fan is ignored (such inputs are better served by the point path, whose
+#: triangulation keeps every triangle).
 MAX_OPPOSITES = 4
 
 
@@ -279,8 +280,13 @@ def _bridges(v: np.ndarray, faces: np.ndarray, keys: np.ndarray) -> tuple[np.nda
     return pairs.astype(np.int64), int(connected_components(adj2, directed=False)[0])
 
 
-def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: float):
+def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: float,
+                   max_opposites: int | None = MAX_OPPOSITES):
     """Fixed padded slots over faces plus extra (bridge) edges.
+
+    ``max_opposites`` bounds the triangles per edge whose opposite angles count (the first ones
+    in face order); ``None`` keeps them all, so that the weights are those of the whole
+    triangle set, whatever order its faces and vertices come in.
 
     Returns
     -------
@@ -295,7 +301,8 @@ def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: flo
     start = np.searchsorted(e_sorted, np.arange(ne))
     rank = np.arange(len(order)) - start[e_sorted]
     count = np.bincount(inverse, minlength=ne)
-    P = int(min(max(2, count.max(initial=0)), MAX_OPPOSITES))
+    P = max(2, int(count.max(initial=0)))
+    P = P if max_opposites is None else min(P, max_opposites)
     keep = rank < P
     edge_opp = np.full((ne + len(extra_edges), P), -1, dtype=np.int64)
     edge_opp[e_sorted[keep], rank[keep]] = opp[order][keep]

@@ -226,10 +226,14 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
         info["recentred_nodes"] = int(moved.sum())
         centred, info["section_centred_nodes"] = centre_in_sections(centred, tree, points,
                                                                      axes=graph.axes)
-        if loops is not None and centred.cycle_rank > loops:
+        # A loop too small to go round a hole goes whatever the genus, so on a cloud without a
+        # closing's genus (a clean scan) too: the surgery of a clean torus's third draw left
+        # two chains side by side between junctions 0.46 apart, of radii 0.25 and 0.29.
+        small = 0 if loops is None and graph.report.get("cloud") else loops
+        if small is not None and centred.cycle_rank > small:
             before = centred.cycle_rank
             n, e, vn, _ = collapse_small_loops(centred.nodes, centred.edges, centred.vertex_node,
-                                               centred.radii, loops)
+                                               centred.radii, small)
             centred = Skeleton.from_graph(n, e, vn, points, coordinates=False)
             info["collapsed_loops"] = before - centred.cycle_rank
         centred, contained = contain(centred, points, solid_vertices, solid_inward, tree,
