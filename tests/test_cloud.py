@@ -342,7 +342,6 @@ def test_noisy_clouds_take_more_neighbours(capsule_points):
     assert jaxskel.load(noisy, k=10).report["k"] == 10  # an explicit k is kept
 
 
-
 def test_every_triangle_at_an_edge_counts():
     from jaxskel.meshgraph import _undirected_edges, neighbourhoods
 
