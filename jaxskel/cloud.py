@@ -160,7 +160,11 @@ def subsample(points: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarr
 
     The voxel size is bisected (on a log scale) until the occupied voxels number at most
     ``max_points``; each voxel keeps the point nearest its points' centroid, and every point
-    maps to its nearest kept point. Neither the order nor the units of the points matter.
+    maps to its nearest kept point. Neither the order, the units nor the placement of the
+    points matter: the grid lies along the cloud's principal axes with a cell centred on its
+    centroid, so that it turns with the points and a flipped axis maps cells onto cells (an
+    axis-aligned grid cornered at the bounding box gave a turned 100k-point quadruped 102
+    nodes against 100).
 
     Parameters
     ----------
@@ -183,11 +187,13 @@ def subsample(points: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarr
     (True, (5000,))
     """
     x = np.asarray(points, dtype=np.float64)
-    lo = x.min(axis=0)
-    extent = float((x.max(axis=0) - lo).max())
+    y = x - x.mean(axis=0)
+    y = y @ np.linalg.eigh(y.T @ y)[1]
+    extent = float((y.max(axis=0) - y.min(axis=0)).max())
 
     def voxels(size):
-        cell = np.floor((x - lo) / size).astype(np.int64)
+        cell = np.floor(y / size + 0.5).astype(np.int64)
+        cell -= cell.min(axis=0)
         dims = cell.max(axis=0) + 1  # at most 4·n^(1/3) per axis: the key fits in int64
         key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
         return np.unique(key, return_inverse=True)[1].ravel()
@@ -207,7 +213,13 @@ def subsample(points: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarr
     count = np.bincount(label, minlength=m).astype(np.float64)
     centroid = np.stack([np.bincount(label, x[:, d], m) for d in range(3)], axis=1) / count[:, None]
     d2 = np.sum((x - centroid[label]) ** 2, axis=1)
-    order = np.lexsort((np.arange(len(x)), d2, label))  # per voxel, nearest to its centroid
+    # Per voxel, the point nearest its centroid. The two points of a two-point voxel are equally
+    # near, to rounding, so the distances are compared to 1e-6 of a cell and ties go to the
+    # point furthest from the cloud's centroid (a key that turns with the points; rounding
+    # picked 470 of 9,854 points differently when a 100k-point quadruped turned).
+    near = np.round(d2 / large**2 * 1e6)
+    out = np.einsum("nd,nd->n", y, y)
+    order = np.lexsort((np.arange(len(x)), -out, near, label))
     first = np.concatenate([[True], label[order][1:] != label[order][:-1]])
     kept = np.sort(order[first])
     nearest = cKDTree(x[kept]).query(x)[1]

@@ -382,3 +382,18 @@ def test_normals_turn_with_the_points():
     dots = np.einsum("nd,nd->n", a.normals[a.vertex_of_input] @ turn.T,
                      b.normals[b.vertex_of_input])
     assert (dots > 0.999).all()
+
+
+def test_subsampling_turns_with_the_points():
+    from scipy.spatial.transform import Rotation
+
+    from jaxskel.cloud import subsample
+
+    fig = shapes.quadruped()
+    pts = trimesh.sample.sample_surface(trimesh.Trimesh(fig.vertices, fig.faces), 20000,
+                                        seed=0)[0]
+    kept, nearest = subsample(pts, 2000)
+    for seed in range(3):
+        turned = pts @ Rotation.random(random_state=seed).as_matrix().T * 100.0 + 5.0
+        kept_t, nearest_t = subsample(turned, 2000)
+        assert np.array_equal(kept, kept_t) and np.array_equal(nearest, nearest_t)
