@@ -186,9 +186,10 @@ def subsample(points: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarr
     >>> len(kept) <= 1000, nearest.shape
     (True, (5000,))
     """
+    from .meshgraph import principal_axes
+
     x = np.asarray(points, dtype=np.float64)
-    y = x - x.mean(axis=0)
-    y = y @ np.linalg.eigh(y.T @ y)[1]
+    y = (x - x.mean(axis=0)) @ principal_axes(x)
     extent = float((y.max(axis=0) - y.min(axis=0)).max())
 
     def voxels(size):
