@@ -73,6 +73,11 @@ ROUNDS_PER_LEVEL = 2
 STRENGTH_BINS = 4
 #: Largest coarsest level :func:`build_hierarchy` accepts (its inverse is a dense matrix).
 COARSEST_MAX = 4096
+#: Width of each level's neighbour table: the entries of a node beyond its first TABLE_WIDTH go to
+#: an overflow list of (row, neighbour, edge) triples. A mesh graph's degrees are mostly 5-7 but
+#: a decimated mesh has a few of 12-16, and a table as wide as the largest degree spent 60% of
+#: every product on padding (decimated camel, 10k vertices: mean degree 5.9, table width 16).
+TABLE_WIDTH = 8
 #: Relative shift added to the coarsest diagonal before inverting it, so that a component with
 #: ``c = 0`` (singular Laplacian block) still gives a finite inverse.
 COARSEST_SHIFT = 1e-12
@@ -93,8 +98,12 @@ class Hierarchy(NamedTuple):
     edges : tuple of (E_l, 2) int32, levels 0..L
         Undirected edges ``(u, v)``, ``u < v``, each once.
     nbr, nbr_edge : tuples of (n_l, R_l) int32, levels 0..L
-        Padded neighbour table of each level and the edge of each entry; padding points at the
-        row itself with edge ``E_l`` (an appended zero weight).
+        Padded neighbour table of each level (its first ``R_l ≤ TABLE_WIDTH`` neighbours per
+        node) and the edge of each entry; padding points at the row itself with edge ``E_l``
+        (an appended zero weight).
+    over_row, over_nbr, over_edge : tuples of (m_l,) int32, levels 0..L
+        The neighbours beyond a node's first ``R_l``, as (node, neighbour, edge) sorted by
+        node; padding entries are ``(0, 0, E_l)``.
     agg : tuple of (n_l,) int32, levels 0..L−1
         Aggregate (node of level l+1) of each node.
     members : tuple of (n_{l+1}, m_l) int32, levels 0..L−1
@@ -107,6 +116,9 @@ class Hierarchy(NamedTuple):
     edges: tuple
     nbr: tuple
     nbr_edge: tuple
+    over_row: tuple
+    over_nbr: tuple
+    over_edge: tuple
     agg: tuple
     members: tuple
     edge_coarse: tuple
@@ -131,6 +143,8 @@ class Levels(NamedTuple):
     table : tuple of (n_l, R_l) float
         Weight of each neighbour-table entry (``weight`` gathered through ``nbr_edge`` once, so
         that each product with a level's operator gathers only the vector).
+    over : tuple of (m_l,) float
+        Weight of each overflow entry (through ``over_edge``).
     """
 
     hierarchy: Hierarchy
@@ -140,6 +154,7 @@ class Levels(NamedTuple):
     lam: tuple
     coarse_inverse: jax.Array
     table: tuple
+    over: tuple
 
 
 # --- host: graph coarsening ----------------------------------------------------------------------
@@ -226,9 +241,11 @@ def _coarsen(n: int, edges: np.ndarray, strength: np.ndarray, seed: int):
     return agg, nc, ce, cm, emap
 
 
-def _table(n: int, edges: np.ndarray, dummy: int, width=None):
-    """Padded neighbour table ``(n, R)`` and edge index of each entry (padding: own row, dummy).
-    ``width`` rounds ``R`` up (``None``: exact)."""
+def _table(n: int, edges: np.ndarray, dummy: int, width=None, overflow=None):
+    """Padded neighbour table ``(n, R)`` and edge index of each entry (padding: own row, dummy),
+    and the entries beyond ``TABLE_WIDTH`` as (row, neighbour, edge) arrays sorted by row.
+    ``width`` rounds ``R`` up (``None``: exact); ``overflow`` rounds the overflow count up
+    (padding: ``(0, 0, dummy)``)."""
     E = len(edges)
     u = np.concatenate([edges[:, 0], edges[:, 1]])
     v = np.concatenate([edges[:, 1], edges[:, 0]])
@@ -237,14 +254,20 @@ def _table(n: int, edges: np.ndarray, dummy: int, width=None):
     u, v, e = u[order], v[order], e[order]
     deg = np.bincount(u, minlength=n)
     R = max(int(deg.max()) if n else 1, 1)
-    R = R if width is None else width(R)
+    R = min(R if width is None else width(R), TABLE_WIDTH)
     start = np.concatenate([[0], np.cumsum(deg)[:-1]])
     pos = np.arange(len(u)) - start[u]
+    main = pos < R
     nbr = np.repeat(np.arange(n)[:, None], R, axis=1)
     nbr_edge = np.full((n, R), dummy, np.int64)
-    nbr[u, pos] = v
-    nbr_edge[u, pos] = e
-    return nbr, nbr_edge
+    nbr[u[main], pos[main]] = v[main]
+    nbr_edge[u[main], pos[main]] = e[main]
+    m = int(np.count_nonzero(~main))
+    m_pad = m if overflow is None else max(int(overflow(m)), m)
+    over = np.zeros((3, m_pad), np.int64)
+    over[2] = dummy
+    over[:, :m] = u[~main], v[~main], e[~main]
+    return nbr, nbr_edge, over
 
 
 def _members(agg: np.ndarray, nc: int, rows: int, dummy: int, width=None) -> np.ndarray:
@@ -388,7 +411,8 @@ def _package(slot_edge, sizes, all_edges, aggs, emaps, bucket) -> Hierarchy:
         out[: len(a)] = a
         return out
 
-    tables = [_table(n_pad[i], e, e_pad[i], widths[i]) for i, e in enumerate(all_edges)]
+    tables = [_table(n_pad[i], e, e_pad[i], widths[i], None if bucket is None else
+                     lambda m: bucket(max(m, 1))) for i, e in enumerate(all_edges)]
     # Padded nodes of a level join coarse node 0 (they hold zeros, and are left out of members).
     agg = [pad_rows(a, n_pad[i], 0) for i, a in enumerate(aggs)]
     members = [_members(a, sizes[i + 1], n_pad[i + 1], n_pad[i], widths[i + 1])
@@ -401,6 +425,9 @@ def _package(slot_edge, sizes, all_edges, aggs, emaps, bucket) -> Hierarchy:
                     for i, e in enumerate(all_edges)),
         nbr=tuple(i32(t[0]) for t in tables),
         nbr_edge=tuple(i32(t[1]) for t in tables),
+        over_row=tuple(i32(t[2][0]) for t in tables),
+        over_nbr=tuple(i32(t[2][1]) for t in tables),
+        over_edge=tuple(i32(t[2][2]) for t in tables),
         agg=tuple(i32(a) for a in agg),
         members=tuple(i32(m) for m in members),
         edge_coarse=tuple(i32(c) for c in coarse),
@@ -478,12 +505,14 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
     a = 0.5 * jax.ops.segment_sum(w.reshape(-1).astype(dtype), h.slot_edge,
                                   num_segments=h.edges[0].shape[0] + 1)[:-1]
     cl = c.astype(dtype)
-    weights, diags, invs, lams, tables = [], [], [], [], []
+    weights, diags, invs, lams, tables, overs = [], [], [], [], [], []
     for lvl in range(n_lev):
         a_ext = jnp.concatenate([a, jnp.zeros((1,), dtype)])
         tab = a_ext[h.nbr_edge[lvl]]
+        over = a_ext[h.over_edge[lvl]]
         tables.append(tab)
-        deg = jnp.sum(tab, axis=1)
+        overs.append(over)
+        deg = jnp.sum(tab, axis=1) + _overflow_sum(h, lvl, over)
         d = cl + deg
         ok = d > 0
         inv = jnp.where(ok, 1.0 / jnp.where(ok, d, 1.0), 0.0)
@@ -506,14 +535,24 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
     dense = dense.at[e[:, 0], e[:, 1]].add(-we).at[e[:, 1], e[:, 0]].add(-we)
     inv_c = _spd_inverse(dense)
     inv_c = 0.5 * (inv_c + inv_c.T)
-    return Levels(h, tuple(weights), tuple(diags), tuple(invs), tuple(lams), inv_c, tuple(tables))
+    return Levels(h, tuple(weights), tuple(diags), tuple(invs), tuple(lams), inv_c, tuple(tables),
+                  tuple(overs))
 
 
 # --- jit: the cycle ------------------------------------------------------------------------------
+def _overflow_sum(h: Hierarchy, lvl: int, values: jax.Array) -> jax.Array:
+    """Per node of level ``lvl``, the sum of its overflow entries' ``values`` (m_l, ...)."""
+    return jax.ops.segment_sum(values, h.over_row[lvl], num_segments=h.nbr[lvl].shape[0],
+                               indices_are_sorted=True)
+
+
 def level_matvec(levels: Levels, lvl: int, x: jax.Array) -> jax.Array:
-    """``A_l x`` for ``x`` (n_l, d) (gathers only)."""
+    """``A_l x`` for ``x`` (n_l, d): gathers over the table, a sorted segment sum over the
+    overflow."""
     h = levels.hierarchy
-    return levels.diag[lvl][:, None] * x - gather_sum(levels.table[lvl], h.nbr[lvl], x)
+    off = gather_sum(levels.table[lvl], h.nbr[lvl], x) + _overflow_sum(
+        h, lvl, levels.over[lvl][:, None] * x[h.over_nbr[lvl]])
+    return levels.diag[lvl][:, None] * x - off
 
 
 def _chebyshev(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float,

@@ -28,7 +28,7 @@ class Case:
     def __init__(self, mesh, padded=False):
         g = self.graph = jaxskel.load(mesh)
         self.n = size_bucket(g.n) if padded else g.n
-        self.nb = lap.from_graph(g, self.n, 8 if padded else None)
+        self.nb = lap.from_graph(g, self.n, max(8, g.ring.shape[1]) if padded else None)
         self.w = _weights(jnp.zeros((self.n, 3)).at[: g.n].set(g.positions), self.nb)
         self.h = mg.build_hierarchy(self.nb.ring, self.nb.ring_mask,
                                     bucket=size_bucket if padded else None)
@@ -41,6 +41,8 @@ def case(name: str) -> Case:
         return Case(trimesh.creation.icosphere(subdivisions=4), padded=True)
     if name == "ico6":
         return Case(trimesh.creation.icosphere(subdivisions=6))
+    if name == "fan":  # two cap centres of degree 40: table entries overflow on every level
+        return Case(trimesh.creation.cylinder(1.0, 3.0, sections=40).subdivide(), padded=True)
     assert name == "torus"
     return Case(trimesh.creation.torus(1.0, 0.3, major_sections=64, minor_sections=32))
 
@@ -103,20 +105,33 @@ def _level_dense(lv: mg.Levels, lvl: int):
 
 
 # --- host: hierarchy ---------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["ico4", "torus"])
+def _entries(h: mg.Hierarchy, lvl: int):
+    """(node, neighbour, edge) of every real entry of a level: its table, then its overflow."""
+    nbr, ne, e = np.asarray(h.nbr[lvl]), np.asarray(h.nbr_edge[lvl]), np.asarray(h.edges[lvl])
+    i, k = np.nonzero(ne < len(e))
+    oe = np.asarray(h.over_edge[lvl])
+    real = oe < len(e)
+    return (np.r_[i, np.asarray(h.over_row[lvl])[real]],
+            np.r_[nbr[i, k], np.asarray(h.over_nbr[lvl])[real]], np.r_[ne[i, k], oe[real]])
+
+
+@pytest.mark.parametrize("name", ["ico4", "torus", "fan"])
 def test_hierarchy_is_consistent(name):
     h = case(name).h
     n_levels = len(h.agg)
-    assert n_levels >= 2 and h.nbr[-1].shape[0] <= 256
+    assert n_levels >= (1 if name == "fan" else 2) and h.nbr[-1].shape[0] <= 256
     live = np.ones(h.nbr[0].shape[0], bool)  # nodes that stand for input rows
     for lvl in range(n_levels + 1):
-        # neighbour tables list every edge once in each direction; padding edges are inert
-        nbr, ne, e = np.asarray(h.nbr[lvl]), np.asarray(h.nbr_edge[lvl]), np.asarray(h.edges[lvl])
-        i, k = np.nonzero(ne < len(e))
-        used = np.unique(ne[i, k])
+        # table and overflow list every edge once in each direction; padding edges are inert
+        e = np.asarray(h.edges[lvl])
+        assert h.nbr[lvl].shape[1] <= mg.TABLE_WIDTH
+        i, j, ne = _entries(h, lvl)
+        used = np.unique(ne)
         assert np.all(e[used, 0] < e[used, 1])
-        np.testing.assert_array_equal(np.sort(np.c_[i, nbr[i, k]], axis=1), e[ne[i, k]])
+        np.testing.assert_array_equal(np.sort(np.c_[i, j], axis=1), e[ne])
         assert len(i) == 2 * len(used)
+        assert np.all(np.diff(np.asarray(h.over_row[lvl])[np.asarray(h.over_edge[lvl]) <
+                                                           len(e)]) >= 0)
         assert np.all(live[i]) and np.all(e[np.setdiff1d(np.arange(len(e)), used)] == 0)
         if lvl == n_levels:
             break
@@ -179,8 +194,9 @@ def test_bad_input_raises():
 
 
 # --- jit: numbers and the cycle ------------------------------------------------------------------
-def test_setup_is_galerkin():
-    cs = case("ico4")
+@pytest.mark.parametrize("name", ["ico4", "fan"])
+def test_setup_is_galerkin(name):
+    cs = case(name)
     w, c = _operator(cs, "varying")
     lv = jax.jit(mg.setup)(cs.h, w, c)
     A = _dense_operator(cs, w, c)
@@ -191,6 +207,10 @@ def test_setup_is_galerkin():
         P[np.arange(len(agg)), agg] = 1.0
         A = P.T @ A @ P
         np.testing.assert_allclose(_level_dense(lv, lvl + 1), A, atol=1e-10 * np.abs(A).max())
+        # the products the cycle runs (table gathers + overflow sums) are the same operator
+        x = np.random.default_rng(lvl).normal(size=(len(A), 3))
+        np.testing.assert_allclose(np.asarray(mg.level_matvec(lv, lvl + 1, jnp.asarray(x))),
+                                   A @ x, atol=1e-10 * np.abs(A).max())
     live = np.flatnonzero(np.diag(A) > 0)  # bucket padding leaves empty coarse rows
     assert len(live) < len(A)
     inv = np.asarray(lv.coarse_inverse)[np.ix_(live, live)]
