@@ -7,24 +7,9 @@ import jax as _jax
 # The contraction's default is float32 (see ContractionParams.dtype).
 _jax.config.update("jax_enable_x64", True)
 
+from . import kernel_cache as _kernel_cache  # noqa: E402
 
-def _persistent_cache() -> None:
-    """Keep compiled kernels across processes (set JAXSKEL_CACHE=0 to turn off)."""
-    import os
-    from pathlib import Path
-
-    where = os.environ.get("JAXSKEL_CACHE", str(Path.home() / ".cache" / "jaxskel" / "xla"))
-    if where == "0" or _jax.config.jax_compilation_cache_dir:
-        return
-    try:
-        Path(where).mkdir(parents=True, exist_ok=True)
-    except OSError:
-        return
-    _jax.config.update("jax_compilation_cache_dir", where)
-    _jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-
-
-_persistent_cache()
+_kernel_cache.configure()
 
 from . import quality as quality  # noqa: E402
 from . import shapes as shapes  # noqa: E402

@@ -96,6 +96,10 @@ ROUTE_NEIGHBOURS = 16
 #: Iterations of the ray-based cross-section centring (curve.centre_in_sections); each moves a
 #: node at most half its radius, and two or three reach the centre of a round section.
 SECTION_ITERATIONS = 6
+#: A limb's tip is centred across the chain behind it only where that chain is straight: its last
+#: two chords within arccos(0.98) = 11 degrees of each other (the capsule's: 0.9994 and 0.9999;
+#: the bumps of libigl's bumpy, whose tips bend: 0.82-0.93).
+TIP_STRAIGHT_COS = 0.98
 
 # --- shape diameter function (sdf.py) ------------------------------------------------------------
 #: Rays per vertex and full cone opening: Shapira et al. 2008's published defaults.

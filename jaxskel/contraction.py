@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import constants as C
+from . import kernel_cache
 from . import laplacian as lap
 from . import multigrid as mg
 from .errors import ContractionWarning
@@ -211,6 +212,9 @@ class History(NamedTuple):
     volume_ratio: jax.Array
     cg_iterations: jax.Array
     cg_residual: jax.Array
+
+
+jax.export.register_namedtuple_serialization(History, serialized_name="jaxskel.History")
 
 
 class ContractionResult(NamedTuple):
@@ -467,7 +471,7 @@ def _contract_vmapped(x0, nb: lap.Neighbourhoods, faces, face_mask, closed,
     return s.x, s.it, reason, jax.tree_util.tree_map(lambda a: jnp.swapaxes(a, 0, 1), hist)
 
 
-_contract_jit = jax.jit(_contract, static_argnames=("scans_own_graph", "chunk"))
+_contract_jit = kernel_cache.traced(_contract, static_argnames=("scans_own_graph", "chunk"))
 
 
 def _as_batch_of_one(fn, in_axes):
@@ -518,13 +522,13 @@ def _kernel_inputs(graphs, p: ContractionParams, pad: bool):
 
 def _as_kernel_dtype(tree, p: ContractionParams):
     """The floating arrays of a pytree in the kernel's type ``p.dtype`` (others unchanged).
-    A cast, so gradients flow through it."""
+    A cast, so gradients flow through it; host (numpy) arrays are cast on the host."""
     dtype = jnp.dtype(p.dtype)
 
     def cast(a):
         if not jnp.issubdtype(jnp.result_type(a), jnp.floating):
             return a
-        return jnp.asarray(a).astype(dtype)
+        return a.astype(dtype) if isinstance(a, jax.Array) else np.asarray(a, dtype)
 
     return jax.tree_util.tree_map(cast, tree)
 
@@ -554,7 +558,7 @@ def _kernel_arrays(graphs, p: ContractionParams, pad: bool):
         face_mask = np.zeros(f_pad, bool)
         face_mask[: len(graph.faces)] = True
         closed = bool(graph.report.get("closed", False))
-        arrays.append((nb, jnp.asarray(faces), jnp.asarray(face_mask), jnp.bool_(closed)))
+        arrays.append((nb, faces, face_mask, np.bool_(closed)))
     pre = p.preconditioner
     if pre == "auto":
         pre = "multigrid" if n >= MULTIGRID_MIN_VERTICES and len(graphs) == 1 else "jacobi"
@@ -562,7 +566,7 @@ def _kernel_arrays(graphs, p: ContractionParams, pad: bool):
         if pre == "multigrid":
             raise ValueError("contract_batch: scans with their own neighbourhoods have no shared "
                              "multigrid hierarchy; use preconditioner 'auto' or 'jacobi'.")
-        nb, faces, face_mask, closed = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *arrays)
+        nb, faces, face_mask, closed = jax.tree_util.tree_map(lambda *a: np.stack(a), *arrays)
         return nb, None, faces, face_mask, closed, n_pad
     nb, faces, face_mask, closed = arrays[0]
     hierarchy = (mg.build_hierarchy(np.asarray(nb.ring), np.asarray(nb.ring_mask),
@@ -589,10 +593,8 @@ def _scan_inputs(graph, p: ContractionParams, n_pad: int, positions=None, centre
     differences: a rigid motion of the quadruped changed its
     skeleton's node count (99 against 101) and moved a node by 5% of the diagonal. In the
     principal frame the kernel sees the same numbers for every placement."""
-    n = graph.n
-    axes = jnp.asarray(graph.axes)
-    x = graph.positions if positions is None else positions
-    x = jnp.zeros((n_pad, 3), dtype=jnp.asarray(x).dtype).at[:n].set(jnp.asarray(x) @ axes)
+    axes = graph.axes
+    x = _pad_rows(_array(graph.positions if positions is None else positions) @ axes, n_pad, 0.0)
     c_pad = s_pad = None
     if sdf is None and (p.sdf_weights or (p.centring and centres is None)):
         from .sdf import graph_sdf
@@ -601,11 +603,24 @@ def _scan_inputs(graph, p: ContractionParams, n_pad: int, positions=None, centre
     if p.centring:
         if centres is None:
             centres = medial_targets(graph, sdf)
-        c_pad = jnp.zeros((n_pad, 3), dtype=x.dtype).at[:n].set(jnp.asarray(centres) @ axes)
+        c_pad = _pad_rows(_array(centres) @ axes, n_pad, 0.0)
     if p.sdf_weights:
-        s_pad = jnp.ones(n_pad, dtype=x.dtype).at[:n].set(sdf_norm(np.asarray(sdf)))
+        s_pad = _pad_rows(sdf_norm(np.asarray(sdf)), n_pad, 1.0)
     # Turned in float64, then cast: the rotation loses nothing to the kernel's type.
     return (*_as_kernel_dtype((x, c_pad, s_pad), p), axes)
+
+
+def _array(a):
+    """A JAX array as it is (it may be a tracer), anything else as a numpy array."""
+    return a if isinstance(a, jax.Array) else np.asarray(a)
+
+
+def _pad_rows(a, rows: int, fill: float):
+    """``a`` (n, ...) padded with ``fill`` to ``rows`` rows: in numpy for a host array, in jnp
+    for a JAX array (differentiable)."""
+    xp = jnp if isinstance(a, jax.Array) else np
+    a = xp.asarray(a)
+    return xp.concatenate([a, xp.full((rows - a.shape[0],) + a.shape[1:], fill, a.dtype)])
 
 
 def contract(graph, params: ContractionParams | None = None, *, positions=None, centres=None,
@@ -661,9 +676,16 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
             out = fn(*args)
     else:
         out = fn(*args)
-    xs, it, reason, hist = jax.tree_util.tree_map(lambda a: a[0], out)
-    xs = xs[:n] @ axes.T
-    result = ContractionResult(xs * graph.scale + jnp.asarray(graph.center), it, reason, hist, xs)
+    traced = any(isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves(out))
+    # Untraced, the unpadding and the turn back happen on the host: as eager jnp operations they
+    # compile one small program each in a fresh process.
+    xp = jnp if traced else np
+    xs, it, reason, hist = jax.tree_util.tree_map(lambda a: a[0], out if traced else
+                                                  jax.device_get(out))
+    xs = xs[:n] @ xp.asarray(axes).T
+    result = ContractionResult(xs * graph.scale + xp.asarray(graph.center), it, reason, hist, xs)
+    if not traced:
+        result = jax.device_put(result)
     sv = np.linalg.svd(graph.positions - graph.positions.mean(axis=0), compute_uv=False)
     if sv[-1] <= 1e-6 * sv[0]:
         warnings.warn(

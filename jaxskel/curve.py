@@ -915,8 +915,9 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
     (d+_k − d−_k)/2 · u_k`` for evenly spaced ``u_k``, moves it, capped at half its radius per
     iteration and kept only where it makes the section more symmetric (the mean asymmetry
     ``|d+ − d−| / (d+ + d−)`` over the pairs drops) and the node stays inside; a rejected move is
-    retried at half the step. A leaf's tangent points to the node two steps back along its
-    chain (its neighbour, where that is a junction or another leaf). Junctions and nodes
+    retried at half the step. A limb's tip (its leaf and the nodes within their radius of it)
+    takes the tangent of the chain behind it (a leaf's own chord to its neighbour, where the
+    chain is too short). Junctions and nodes
     closer to a junction than their radius do not move: there the cross-section is not a
     tube's.
 
@@ -956,15 +957,36 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
     mid = np.flatnonzero((deg == 1) | (deg == 2))
     prev_ = half[first[mid], 1]
     next_ = np.where(deg[mid] == 2, half[np.minimum(first[mid] + 1, len(half) - 1), 1], mid)
-    # A leaf's tangent reaches two nodes back where its chain allows: with the neighbour alone,
-    # a neighbour slightly off the axis tilts the leaf's section across the cap, whose
-    # symmetric point then lies off the axis (cylinder caps ended 0.64 r off it).
-    leaf = deg[mid] == 1
-    nb1 = prev_[leaf]
-    two = deg[nb1] == 2
-    a, b = half[first[nb1], 1], half[np.minimum(first[nb1] + 1, len(half) - 1), 1]
-    back = np.where(a == mid[leaf], b, a)
-    prev_[leaf] = np.where(two, back, nb1)
+    # A limb's tip (its leaf, and the chain nodes closer to the leaf than their own radius)
+    # takes the tangent of the chain behind it, the chord from the node after the tip (the
+    # anchor) to the one behind that, where that chain is straight (two chords within
+    # TIP_STRAIGHT_COS). Departure from each node's own chord: within a radius of the end the
+    # chord depends on where the tip is, so a tip off the axis tilts its sections across the
+    # cap, whose symmetric points lie further off, and the tip walks away from the axis
+    # (capsule ends 0.31-0.81 r off it, as rounding-level changes of the contraction moved the
+    # surgery's leaf; 0.001-0.003 r with the chain's tangent). Where the limb bends near its
+    # end (the bumps of libigl's bumpy, chords 20-35 degrees apart), the tip is not the limb's
+    # continuation, and the leaf takes the chord two nodes back (its neighbour's, where the
+    # chain is shorter).
+    pos = np.full(len(nodes), -1)
+    pos[mid] = np.arange(len(mid))
+    for seg in skel.segments:
+        for chain in (seg, seg[::-1]):
+            if deg[chain[0]] != 1:
+                continue
+            j = 1
+            while j < len(chain) and deg[chain[j]] == 2 and \
+                    np.linalg.norm(nodes[chain[j]] - nodes[chain[0]]) < skel.radii[chain[j]]:
+                j += 1
+            if j + 2 < len(chain):
+                u1 = nodes[chain[j]] - nodes[chain[j + 1]]
+                u2 = nodes[chain[j + 1]] - nodes[chain[j + 2]]
+                if u1 @ u2 > C.TIP_STRAIGHT_COS * np.linalg.norm(u1) * np.linalg.norm(u2):
+                    prev_[pos[chain[:j]]] = chain[j + 1]
+                    next_[pos[chain[:j]]] = chain[j]
+                    continue
+            if len(chain) >= 3 and deg[chain[1]] == 2:
+                prev_[pos[chain[0]]] = chain[2]  # the leaf's chord two nodes back
     junctions = np.flatnonzero(deg >= 3)
     if len(junctions):
         gap, _ = cKDTree(skel.nodes[junctions]).query(skel.nodes[mid])

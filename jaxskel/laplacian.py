@@ -40,6 +40,8 @@ def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None,
     ``n_pad`` rows, ``r_pad`` slots and ``p_pad`` opposite vertices per slot.
 
     Padding rows (``n ≤ i < n_pad``) and slots are masked out and point at their own row.
+    The arrays are numpy's: the kernel's call moves them to the device (a copy, where a
+    ``jnp.asarray`` in a fresh process compiles one small program per array).
     """
     n, R = graph.ring.shape
     n_pad = n if n_pad is None else n_pad
@@ -59,10 +61,7 @@ def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None,
     bias[:n, :R] = graph.ring_bias
     vmask = np.zeros(n_pad, bool)
     vmask[:n] = True
-    return Neighbourhoods(
-        jnp.asarray(ring), jnp.asarray(ring_mask), jnp.asarray(opposite),
-        jnp.asarray(opposite_mask), jnp.asarray(bias), jnp.asarray(vmask),
-    )
+    return Neighbourhoods(ring, ring_mask, opposite, opposite_mask, bias, vmask)
 
 
 def _safe_norm(v: jax.Array, axis: int = -1) -> jax.Array:

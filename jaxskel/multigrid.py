@@ -403,8 +403,8 @@ def _package(slot_edge, sizes, all_edges, aggs, emaps, bucket) -> Hierarchy:
         e_pad = [n_pad[i] * widths[i](max(int(d.max()) if len(d) else 1, 1)) // 2
                  for i, d in enumerate(degree)]
 
-    def i32(a):
-        return jnp.asarray(np.asarray(a, np.int32))
+    def i32(a):  # numpy: the kernel's call moves it to the device
+        return np.asarray(a, np.int32)
 
     def pad_rows(a, rows, value):
         out = np.full((rows,) + a.shape[1:], value, np.int64)

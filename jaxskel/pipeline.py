@@ -425,7 +425,7 @@ def _finish(graph: MeshGraph, result, sdf, p: ContractionParams, segments: bool,
             say: Progress, timings: dict, t0: float) -> Skeleton:
     """From a finished contraction of ``graph`` to the Skeleton with its diagnostics."""
     contracted = np.asarray(result.normalised)
-    hist = result.history
+    hist = jax.tree_util.tree_map(np.asarray, result.history)
     active = np.asarray(hist.active)
     for i in np.flatnonzero(active):
         say(f"contraction {i + 1}: area ratio {float(hist.area_ratio[i]):.3g}, volume ratio "

@@ -369,3 +369,30 @@ def test_merge_close_with_limits_keeps_limbs_and_positions():
     assert all(np.isclose(np.linalg.norm(nodes - q, axis=1), 0).any() for q in out)
     out2, e2, _, _ = merge_close(nodes, edges, vn, radii, limit=np.full(7, 0.25))
     assert (np.bincount(e2.ravel(), minlength=len(out2)) == 1).sum() == 2
+
+
+def test_centre_in_sections_keeps_a_limb_tip_on_the_limb_line():
+    import jaxskel
+    from jaxskel.curve import centre_in_sections
+
+    # A capsule's chain on its axis, but the first end's tip (the leaf and the node within its
+    # radius of it) hooks sideways, as the surgery and the slab centring can leave it: centred
+    # across its own chords the tip walked further off (0.3 r → 0.8 r on the pipeline's cylinder).
+    fig = jaxskel.shapes.cylinder(resolution=48)
+    g = jaxskel.load(fig)
+    v = g.vertices
+    a, b = fig.axes[0][0], fig.axes[0][-1]
+    r = float(fig.axis_radii[0][0])
+    axis = (b - a) / np.linalg.norm(b - a)
+    side = np.cross(axis, [0.3, 0.5, 0.8])
+    side /= np.linalg.norm(side)
+    t = np.arange(-0.75 * r, np.linalg.norm(b - a) + 0.75 * r, 0.5 * r)
+    nodes = a + t[:, None] * axis
+    nodes[:2] += np.array([0.45, 0.3])[:, None] * r * side
+    edges = np.stack([np.arange(len(t) - 1), np.arange(1, len(t))], 1)
+    vn = np.argmin(np.linalg.norm(v[:, None] - nodes[None], axis=2), axis=1)
+    skel = Skeleton.from_graph(nodes, edges, vn, v)
+    out, _ = centre_in_sections(skel, g.face_tree(), v, axes=g.axes)
+    off = out.nodes - a
+    lateral = np.linalg.norm(off - (off @ axis)[:, None] * axis, axis=1)
+    assert lateral.max() < 0.05 * r
