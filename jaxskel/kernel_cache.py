@@ -103,15 +103,23 @@ class _Traced:
         return h.hexdigest()[:32]
 
     def _load(self, path: Path, leaves, treedef, static):
-        try:
-            exported = jax.export.deserialize(bytearray(path.read_bytes()))
-        except Exception:  # absent, truncated or from an incompatible version: trace again
+        exported = _read(path)
+        if exported is None:
             def flat(*flat_args):
                 return self.fn(*jax.tree_util.tree_unflatten(treedef, flat_args), **static)
 
             exported = jax.export.export(jax.jit(flat))(*leaves)
             _write(path, exported.serialize())
         return jax.jit(exported.call)
+
+
+def _read(path: Path):
+    """The Exported stored at ``path``, or None (absent, truncated, or written by an incompatible
+    version: traced again)."""
+    try:
+        return jax.export.deserialize(bytearray(path.read_bytes()))
+    except Exception:
+        return None
 
 
 def _write(path: Path, blob: bytes) -> None:

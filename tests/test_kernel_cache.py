@@ -30,6 +30,7 @@ def _no_tracing(*args, **kw):
 def test_trace_is_kept_and_read_back(cache, graph, monkeypatch):
     first = jaxskel.contract(graph)
     assert len(list(cache.glob("*.jaxexport"))) == 1
+    assert all(isinstance(a, jax.Array) for a in jax.tree_util.tree_leaves(first))
     # A fresh process: nothing loaded, and no tracing allowed.
     monkeypatch.setattr(contraction._contract_jit, "loaded", {})
     monkeypatch.setattr(jax.export, "export", _no_tracing)
