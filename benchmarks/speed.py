@@ -6,7 +6,8 @@ Runs, in one process and on the same meshes:
   the persistent cache has the kernel) and warm (a second call), with the contraction's outer
   and CG iteration counts;
 - the ``jaxskel skeletonize`` command line in a fresh process (import, compilation or cache
-  load, file I/O), with its peak resident memory;
+  load, file I/O), with its peak resident memory, after one unmeasured start that leaves
+  jaxskel's bytecode on disk as an installed package has it;
 - CGAL (``benchmarks/cgal_mcf.cpp``, the extraction timed inside the driver);
 - skeletor's ``contract`` + ``by_vertex_clusters`` (its contraction time is reported apart).
 
@@ -96,8 +97,11 @@ def run_cli(vertices, faces, float64: bool = False) -> dict:
         peers.write_off(mesh, np.asarray(vertices), np.asarray(faces))
         cmd = [sys.executable, "-m", "jaxskel.cli", "skeletonize", str(mesh), "-o",
                str(Path(tmp) / "out.json"), "-q"] + (["--float64"] if float64 else [])
+        # As an installed package runs: Python keeps jaxskel's bytecode (an environment that
+        # sets PYTHONDONTWRITEBYTECODE would recompile its 14k lines on every start).
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
         t = time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t
         err = proc.stderr.read().decode() if proc.stderr else ""
@@ -129,6 +133,9 @@ def main(argv=None) -> int:
     print("|---" * (header.count("|") - 1) + "|")
     rows = []
     keys = [k for k in args.only.split(",") if k]
+    if not args.no_cli:  # one unmeasured start, which writes jaxskel's bytecode
+        small = shapes.cylinder()
+        run_cli(small.vertices, small.faces, float64=args.dtype == "float64")
     for label, v, f in ladder(args.max_vertices):
         if keys and not any(k in label for k in keys):
             continue

@@ -161,8 +161,14 @@ def _batch(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    import gc
+
     import jaxskel
     from jaxskel.errors import InputError
+
+    # The imports leave some 140k tracked objects that live as long as the process; frozen, the
+    # cyclic collector stops walking them on every collection (r88: 0.17 → 0.05 s of collection).
+    gc.freeze()
 
     try:
         if args.command == "demo":
