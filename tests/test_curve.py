@@ -322,19 +322,25 @@ def test_inward_midpoints_are_inside_and_central():
     assert np.median(radial) < 0.1 * fig.axis_radii[0][0]
 
 
-def test_centre_in_sections_moves_an_offset_chain_onto_the_axis():
+def _cylinder_frame(**kw):
+    """``shapes.cylinder(**kw)``, its graph, axis ends a and b, radius, unit axis and a unit
+    direction across it."""
     import jaxskel
+
+    fig = jaxskel.shapes.cylinder(**kw)
+    g = jaxskel.load(fig)
+    a, b = fig.axes[0][0], fig.axes[0][-1]
+    axis = (b - a) / np.linalg.norm(b - a)
+    side = np.cross(axis, [0.3, 0.5, 0.8])
+    return fig, g, a, b, float(fig.axis_radii[0][0]), axis, side / np.linalg.norm(side)
+
+
+def test_centre_in_sections_moves_an_offset_chain_onto_the_axis():
     from jaxskel.curve import centre_in_sections
     from jaxskel.quality import axis_error, median_centredness
 
-    fig = jaxskel.shapes.cylinder()
-    g = jaxskel.load(fig)
+    fig, g, a, b, r, axis, side = _cylinder_frame()
     v = g.vertices
-    a, b = fig.axes[0][0], fig.axes[0][-1]
-    r = float(fig.axis_radii[0][0])
-    axis = (b - a) / np.linalg.norm(b - a)
-    side = np.cross(axis, [0.3, 0.5, 0.8])
-    side /= np.linalg.norm(side)
     # A chain parallel to the axis at 0.4 r from it, ends 1 r inside the caps.
     t = np.linspace(r, np.linalg.norm(b - a) - r, 12)
     nodes = a + t[:, None] * axis + 0.4 * r * side
@@ -372,20 +378,13 @@ def test_merge_close_with_limits_keeps_limbs_and_positions():
 
 
 def test_centre_in_sections_keeps_a_limb_tip_on_the_limb_line():
-    import jaxskel
     from jaxskel.curve import centre_in_sections
 
     # A capsule's chain on its axis, but the first end's tip (the leaf and the node within its
     # radius of it) hooks sideways, as the surgery and the slab centring can leave it: centred
     # across its own chords the tip walked further off (0.3 r → 0.8 r on the pipeline's cylinder).
-    fig = jaxskel.shapes.cylinder(resolution=48)
-    g = jaxskel.load(fig)
+    fig, g, a, b, r, axis, side = _cylinder_frame(resolution=48)
     v = g.vertices
-    a, b = fig.axes[0][0], fig.axes[0][-1]
-    r = float(fig.axis_radii[0][0])
-    axis = (b - a) / np.linalg.norm(b - a)
-    side = np.cross(axis, [0.3, 0.5, 0.8])
-    side /= np.linalg.norm(side)
     t = np.arange(-0.75 * r, np.linalg.norm(b - a) + 0.75 * r, 0.5 * r)
     nodes = a + t[:, None] * axis
     nodes[:2] += np.array([0.45, 0.3])[:, None] * r * side
