@@ -76,7 +76,6 @@ class _Traced:
     def __init__(self, fn, static_argnames: tuple):
         self.fn = fn
         self.jitted = jax.jit(fn, static_argnames=static_argnames)
-        self.static_argnames = static_argnames
         self.loaded: dict = {}  # key -> jitted call of the Exported
 
     def __call__(self, *args, **static):
