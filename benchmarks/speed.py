@@ -3,7 +3,7 @@
 Runs, in one process and on the same meshes:
 
 - jaxskel ``skeletonize`` cold (first call of its size bucket in this process, compiling unless
-  the persistent cache has the kernel) and warm (a second call), with the contraction's outer
+  the persistent cache has the kernel) and warm (later calls), with the contraction's outer
   and CG iteration counts;
 - the ``jaxskel skeletonize`` command line in a fresh process (import, compilation or cache
   load, file I/O), with its peak resident memory, after one unmeasured start that leaves
@@ -12,14 +12,18 @@ Runs, in one process and on the same meshes:
 - skeletor's ``contract`` + ``by_vertex_clusters`` (its contraction time is reported apart).
 
 and prints one row per mesh with the ratios jaxskel/CGAL and skeletor-contraction/jaxskel.
+Warm calls, command-line starts and CGAL runs are repeated ``--repeat`` times, interleaved (a
+warm call, a start, a CGAL run, then again), and each column gives the median: on a shared
+machine one sample can be off by a fifth or more, and interleaving exposes the peers to the
+same slow spells. skeletor runs once (it is 20-60 times slower).
 
 The ladder: the seed's Table 1 case rebuilt (two crossed cylinders, about 3,660 vertices), the
 bundled quadruped at increasing grid resolutions, and a real figure from ``../shared/data``
 refined by midpoint subdivision (×4 vertices per step). ``--max-vertices`` bounds the ladder
 (default 60k, which fits a routine run; the 200k and 1M rungs take many minutes).
 
-    python benchmarks/speed.py [--max-vertices 60000] [--no-skeletor] [--dtype float64]
-                               [--json rows.json]
+    python benchmarks/speed.py [--max-vertices 60000] [--repeat 3] [--no-skeletor]
+                               [--dtype float64] [--json rows.json]
 """
 
 from __future__ import annotations
@@ -77,17 +81,39 @@ def ladder(max_vertices: int):
 
 
 def run_jaxskel(vertices, faces, params=None) -> dict:
+    """One ``skeletonize`` call: wall time, contraction time and iteration counts."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t = time.perf_counter()
-        jaxskel.skeletonize((vertices, faces), params)
-        cold = time.perf_counter() - t
-        t = time.perf_counter()
         s = jaxskel.skeletonize((vertices, faces), params)
-        warm = time.perf_counter() - t
+        wall = time.perf_counter() - t
     d = s.diagnostics
-    return {"cold": cold, "warm": warm, "contract": s.timings["contract"],
+    return {"seconds": wall, "contract": s.timings["contract"],
             "iterations": d["contraction_iterations"], "cg": d["cg_iterations"]}
+
+
+def measure(vertices, faces, params, repeat: int, cli: bool, cgal: bool, float64: bool) -> dict:
+    """jaxskel cold, then ``repeat`` rounds of (warm call, command line, CGAL): medians, and
+    every sample under ``*_runs``."""
+    cold = run_jaxskel(vertices, faces, params)
+    runs: dict[str, list] = {"warm": [], "contract": [], "cli": [], "rss_mb": [], "cgal": []}
+    for _ in range(repeat):
+        warm = run_jaxskel(vertices, faces, params)
+        runs["warm"].append(warm["seconds"])
+        runs["contract"].append(warm["contract"])
+        if cli:
+            start = run_cli(vertices, faces, float64=float64)
+            runs["cli"].append(start["cli"])
+            runs["rss_mb"].append(start["rss_mb"])
+        if cgal:
+            res = peers.run_cgal(vertices, faces)
+            runs["cgal"].append(res["seconds"] if res else float("nan"))
+    row = {"cold": cold["seconds"], "iterations": warm["iterations"], "cg": warm["cg"]}
+    for key, values in runs.items():
+        if values:
+            row[key] = max(values) if key == "rss_mb" else float(np.median(values))
+            row[f"{key}_runs"] = values
+    return row
 
 
 def run_cli(vertices, faces, float64: bool = False) -> dict:
@@ -117,6 +143,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-cgal", action="store_true")
     ap.add_argument("--no-cli", action="store_true")
     ap.add_argument("--only", default="", help="comma-separated substrings of rung labels")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="warm calls, command-line starts and CGAL runs per mesh (medians)")
     ap.add_argument("--json", help="write all rows to this file")
     ap.add_argument("--dtype", choices=("float32", "float64"), default="float32",
                     help="jaxskel's contraction kernel type (default float32, the library's)")
@@ -140,12 +168,8 @@ def main(argv=None) -> int:
         if keys and not any(k in label for k in keys):
             continue
         row = {"mesh": label, "vertices": len(v)}
-        row.update(run_jaxskel(v, f, params))
-        if not args.no_cli:
-            row.update(run_cli(v, f, float64=args.dtype == "float64"))
-        if not args.no_cgal:
-            res = peers.run_cgal(v, f)
-            row["cgal"] = res["seconds"] if res else float("nan")
+        row.update(measure(v, f, params, max(1, args.repeat), cli=not args.no_cli,
+                           cgal=not args.no_cgal, float64=args.dtype == "float64"))
         if not args.no_skeletor and len(v) <= SKELETOR_MAX_VERTICES:
             res = peers.run_skeletor(v, f)
             if res:

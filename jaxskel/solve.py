@@ -31,12 +31,17 @@ def _pcg(matvec, b, x0, precond, tol, maxiter):
 
     The Polak–Ribière form of β keeps it convergent when ``precond`` is itself an inexact
     iterative solve (a slightly non-linear map).
+
+    Each step preconditions the residual it was given and then moves, so the preconditioner
+    appears once in the compiled loop (not also before it) and the last residual is never
+    preconditioned for nothing. The first step starts from ``p = 0``, where β is irrelevant:
+    the iterates are those of the textbook order.
     """
     bnorm = jnp.sqrt(jnp.sum(b * b, axis=0))
     bnorm = jnp.where(bnorm > 0, bnorm, 1.0)
     r0 = b - matvec(x0)
-    z0 = precond(r0)
-    state0 = (x0, r0, z0, z0, jnp.sum(r0 * z0, axis=0), jnp.int32(0))
+    ones = jnp.ones_like(bnorm)
+    state0 = (x0, r0, jnp.zeros_like(r0), jnp.zeros_like(r0), ones, jnp.int32(0))
 
     def relres(r):
         return jnp.max(jnp.sqrt(jnp.sum(r * r, axis=0)) / bnorm)
@@ -46,15 +51,13 @@ def _pcg(matvec, b, x0, precond, tol, maxiter):
 
     def body(s):
         x, r, z, p, rz, k = s
-        ap = matvec(p)
-        alpha = _safe_div(rz, jnp.sum(p * ap, axis=0))
-        x = x + alpha * p
-        r = r - alpha * ap
         z_new = precond(r)
         rz_new = jnp.sum(r * z_new, axis=0)
         beta = jnp.maximum(_safe_div(jnp.sum(r * (z_new - z), axis=0), rz), 0.0)
-        p = z_new + beta * p
-        return x, r, z_new, p, rz_new, k + 1
+        p = z_new + jnp.where(k > 0, beta, 0.0) * p
+        ap = matvec(p)
+        alpha = _safe_div(rz_new, jnp.sum(p * ap, axis=0))
+        return x + alpha * p, r - alpha * ap, z_new, p, rz_new, k + 1
 
     x, r, _, _, _, k = jax.lax.while_loop(cond, body, state0)
     return x, SolveInfo(k, relres(r))
