@@ -40,8 +40,7 @@ def _pcg(matvec, b, x0, precond, tol, maxiter):
     bnorm = jnp.sqrt(jnp.sum(b * b, axis=0))
     bnorm = jnp.where(bnorm > 0, bnorm, 1.0)
     r0 = b - matvec(x0)
-    ones = jnp.ones_like(bnorm)
-    state0 = (x0, r0, jnp.zeros_like(r0), jnp.zeros_like(r0), ones, jnp.int32(0))
+    state0 = (x0, r0, jnp.zeros_like(r0), jnp.zeros_like(r0), jnp.ones_like(bnorm), jnp.int32(0))
 
     def relres(r):
         return jnp.max(jnp.sqrt(jnp.sum(r * r, axis=0)) / bnorm)
