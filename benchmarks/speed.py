@@ -97,7 +97,7 @@ def measure(vertices, faces, params, repeat: int, cli: bool, cgal: bool, float64
     every sample under ``*_runs``."""
     cold = run_jaxskel(vertices, faces, params)
     runs: dict[str, list] = {"warm": [], "contract": [], "cli": [], "rss_mb": [], "cgal": []}
-    for _ in range(repeat):
+    for _ in range(max(1, repeat)):
         warm = run_jaxskel(vertices, faces, params)
         runs["warm"].append(warm["seconds"])
         runs["contract"].append(warm["contract"])
@@ -108,7 +108,8 @@ def measure(vertices, faces, params, repeat: int, cli: bool, cgal: bool, float64
         if cgal:
             res = peers.run_cgal(vertices, faces)
             runs["cgal"].append(res["seconds"] if res else float("nan"))
-    row = {"cold": cold["seconds"], "iterations": warm["iterations"], "cg": warm["cg"]}
+    # The same input gives the same iteration counts on every call.
+    row = {"cold": cold["seconds"], "iterations": cold["iterations"], "cg": cold["cg"]}
     for key, values in runs.items():
         if values:
             row[key] = max(values) if key == "rss_mb" else float(np.median(values))
@@ -168,7 +169,7 @@ def main(argv=None) -> int:
         if keys and not any(k in label for k in keys):
             continue
         row = {"mesh": label, "vertices": len(v)}
-        row.update(measure(v, f, params, max(1, args.repeat), cli=not args.no_cli,
+        row.update(measure(v, f, params, args.repeat, cli=not args.no_cli,
                            cgal=not args.no_cgal, float64=args.dtype == "float64"))
         if not args.no_skeletor and len(v) <= SKELETOR_MAX_VERTICES:
             res = peers.run_skeletor(v, f)
