@@ -9,6 +9,7 @@ own order and units; cleaning happens later, in :mod:`jaxskel.meshgraph` and
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -256,10 +257,49 @@ def _check_file(path: Path, where: str) -> None:
         raise InputError(f"{where}: the file is empty.")
 
 
+def _read_off(path: Path) -> trimesh.Trimesh | None:
+    """A plain ASCII OFF file of triangles, read by two numpy parses; None for anything else
+    (comments, colours, polygons, binary), which trimesh reads.
+
+    trimesh's reader splits every line in Python: 0.24 s for the 23k-vertex quadruped on a
+    2-core CPU, against 0.06 s here, most of it the decimal-to-float conversion. The values
+    are the same bits (both parse with ``strtod``).
+    """
+    data = path.read_bytes().replace(b"\r\n", b"\n").strip()
+    if b"#" in data or b"\r" in data:
+        return None
+    lines = data.split(b"\n")
+    if b"\n\n" in data:
+        lines = [line for line in lines if line.strip()]
+    head = lines[0].split()
+    if not head or head[0] != b"OFF":
+        return None
+    counts, i = head[1:], 1
+    if not counts and len(lines) > 1:
+        counts, i = lines[1].split(), 2
+    if len(counts) != 3 or not all(c.isdigit() for c in counts):
+        return None
+    nv, nf = int(counts[0]), int(counts[1])
+    if nv == 0 or nf == 0 or len(lines) != i + nv + nf:
+        return None
+    # (np.fromstring stops at the first token it cannot read: the sizes tell.)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        v = np.fromstring(b" ".join(lines[i:i + nv]), dtype=np.float64, sep=" ")
+        f = np.fromstring(b" ".join(lines[i + nv:]), dtype=np.int64, sep=" ")
+    if v.size != 3 * nv or f.size != 4 * nf or not np.all(f[::4] == 3):
+        return None
+    return trimesh.Trimesh(v.reshape(nv, 3), f.reshape(nf, 4)[:, 1:], process=False)
+
+
 def _load_file(path: Path, where: str):
     _check_file(path, where)
     if path.suffix.lower() == ".mesh":
         return _read_medit(path, where)
+    if path.suffix.lower() == ".off":
+        mesh = _read_off(path)
+        if mesh is not None:
+            return mesh
     try:
         # process=False keeps the file's vertex order, so vertex_node indexes the input.
         return trimesh.load(str(path), process=False, maintain_order=True)

@@ -111,6 +111,37 @@ def test_medit_mesh(tmp_path):
         read(tmp_path / "bad.mesh")
 
 
+def test_off_reader_matches_trimesh(tmp_path):
+    # The numpy OFF reader takes plain triangle files (LF or CRLF, counts on the header line
+    # or the next, blank lines); comments and polygons go to trimesh. Both give the same bits.
+    from jaxskel.io import _read_off, read_mesh
+
+    sphere = trimesh.creation.icosphere(2)
+    rng = np.random.default_rng(0)
+    v = sphere.vertices * 10.0 ** rng.uniform(-4, 4, size=(len(sphere.vertices), 1))
+    rows = [" ".join(repr(float(c)) for c in p) for p in v]
+    rows[0] = "1e-3 -0.0 2.5E+2"
+    tris = [f"3 {a} {b} {c}" for a, b, c in sphere.faces]
+    n, m = len(rows), len(tris)
+    files = {
+        "lf": "OFF\n" + f"{n} {m} 0\n" + "\n".join(rows + tris) + "\n",
+        "crlf": ("OFF\n" + f"{n} {m} 0\n" + "\n".join(rows + tris) + "\n").replace("\n", "\r\n"),
+        "oneline": f"OFF {n} {m} 0\n" + "\n".join(rows + tris),
+        "blank": "OFF\n\n" + f"{n} {m} 0\n\n" + "\n".join(rows) + "\n\n" + "\n".join(tris) + "\n\n",
+        "comment": "OFF\n# a comment\n" + f"{n} {m} 0\n" + "\n".join(rows + tris) + "\n",
+        "quad": "OFF\n" + f"{n + 1} {m + 1} 0\n" + "\n".join(rows + ["0 0 9"] + tris)
+                + f"\n4 0 1 2 {n}\n",
+    }
+    for name, text in files.items():
+        path = tmp_path / f"{name}.off"
+        path.write_bytes(text.encode())
+        fast = _read_off(path)
+        assert (fast is None) == (name in ("comment", "quad")), name
+        ref = trimesh.load(str(path), process=False, maintain_order=True)
+        vertices, faces = read_mesh(path)
+        assert np.array_equal(vertices, ref.vertices) and np.array_equal(faces, ref.faces), name
+
+
 def test_unique_rows_matches_numpy():
     from jaxskel.io import unique_rows
 
