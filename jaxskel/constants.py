@@ -38,6 +38,10 @@ CLOUD_OUTLIER_FACTOR = 3.0
 #: The point path on a mesh samples its faces so that at least this many points cover it.
 CLOUD_MIN_POINTS = 1000
 
+#: Grid step of coordinates in a normalised frame (RMS radius 1) before the steps that follow
+#: rounding (the kernel's float32 cast, quadric decimation): 2⁻²⁶ ≈ 1.5e-8 (meshgraph.snap).
+SNAP = 2.0 ** -26
+
 #: skeletonize contracts a decimated copy of meshes with more vertices than this (decimate.py).
 #: Measured on the quadruped and a subdivided camel: see the README's speed table.
 SKELETON_MAX_VERTICES = 10_000

@@ -592,7 +592,9 @@ def _scan_inputs(graph, p: ContractionParams, n_pad: int, positions=None, centre
     each coordinate column is not rotation-equivariant, and the surgery magnifies its
     differences: a rigid motion of the quadruped changed its
     skeleton's node count (99 against 101) and moved a node by 5% of the diagonal. In the
-    principal frame the kernel sees the same numbers for every placement."""
+    principal frame the kernel sees the same numbers for every placement, up to the last bits
+    of the turn, which :func:`jaxskel.meshgraph.canonical` removes for
+    :func:`jaxskel.skeletonize`."""
     axes = graph.axes
     x = _pad_rows(_array(graph.positions if positions is None else positions) @ axes, n_pad, 0.0)
     c_pad = s_pad = None

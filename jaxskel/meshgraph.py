@@ -211,6 +211,36 @@ def principal_axes(points: np.ndarray) -> np.ndarray:
     return axes
 
 
+def snap(x: np.ndarray) -> np.ndarray:
+    """``x`` rounded to multiples of ``C.SNAP`` (an absolute grid, for coordinates of a frame
+    whose RMS radius is 1).
+
+    Two placements of one model reach that frame with coordinates that differ in their last
+    bits; on the grid they are the same numbers, unless one falls within that difference
+    (about 1e-15) of a grid boundary (a chance of 1e-15 / 1.5e-8 per coordinate). The step is
+    far below any mesh's resolution, so the geometry does not change.
+    """
+    return np.round(np.asarray(x, dtype=np.float64) / C.SNAP) * C.SNAP
+
+
+def canonical(graph: MeshGraph) -> tuple[MeshGraph, np.ndarray, float, np.ndarray]:
+    """The graph in its model's own frame: principal axes, RMS radius 1, every coordinate on
+    the grid of :func:`snap`. Returns ``(twin, axes, scale, center)``; a point ``y`` of the
+    twin is ``(y @ axes.T) * scale + center`` in the input's frame and units.
+
+    Two placements (rigid motions, changes of units) of one model give twins with the same
+    bits, so everything computed on the twin, by any arithmetic, is the same for both; only
+    the final turn back into the input's frame rounds differently. (Where two principal
+    variances are equal, the axes in their plane follow the placement, and so does the twin.)
+    """
+    axes, scale, center = graph.axes, graph.scale, graph.center
+    normals = None if graph.normals is None else graph.normals @ axes
+    twin = replace(graph, positions=snap(graph.positions @ axes),
+                   input_vertices=snap((graph.input_vertices - center) / scale @ axes),
+                   center=np.zeros(3), scale=1.0, normals=normals)
+    return twin, axes, scale, center
+
+
 def _weld(vertices: np.ndarray, tol: float) -> np.ndarray:
     """Map each vertex to a representative among vertices closer than ``tol`` (transitively)."""
     pairs = cKDTree(vertices).query_pairs(tol, output_type="ndarray")
@@ -397,10 +427,16 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
     if max_vertices is not None and len(pos) > max_vertices:
         from .decimate import decimate
 
-        coarse = decimate(pos, faces_g, int(max_vertices))
+        # In the model's own frame, on the grid: quadric collapse follows rounding (the order of
+        # near-equal costs), so a turned copy of the mesh would otherwise decimate differently.
+        c0 = pos.mean(axis=0)
+        s0 = float(np.sqrt(np.mean(np.sum((pos - c0) ** 2, axis=1))))
+        axes0 = principal_axes(pos)
+        coarse = decimate(snap((pos - c0) / s0 @ axes0), faces_g, int(max_vertices))
         if coarse is not None:
             report["decimated_from"] = len(pos)
             pos, faces_g, mapping = coarse
+            pos = (pos @ axes0.T) * s0 + c0
             vertex_of_input = mapping[vertex_of_input]
     center = pos.mean(axis=0)
     scale = float(np.sqrt(np.mean(np.sum((pos - center) ** 2, axis=1))))

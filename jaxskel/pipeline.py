@@ -26,7 +26,7 @@ from .curve import (
     recentre,
     segment_skeleton,
 )
-from .meshgraph import MeshGraph, from_read, load, vertex_normals
+from .meshgraph import MeshGraph, canonical, from_read, load, vertex_normals
 from .quality import euler_genus
 from .reconstruct import cloud_surface
 from .sdf import graph_sdf
@@ -349,15 +349,17 @@ def _describe(graph: MeshGraph, say: Progress) -> None:
             f"{graph.report['components']} component(s), {graph.report['bridges']} bridge(s)")
 
 
-def _shape_diameter(graph: MeshGraph, p: ContractionParams, say: Progress, timings: dict):
-    """The graph's SDF when an extension needs it, else None."""
+def _shape_diameter(graph: MeshGraph, p: ContractionParams, say: Progress, timings: dict,
+                    unit: float = 1.0):
+    """The graph's SDF when an extension needs it, else None (reported × ``unit``: the input's
+    units for a canonical twin)."""
     if not p.uses_sdf:
         return None
     t = time.perf_counter()
     sdf = graph_sdf(graph)
     timings["sdf"] = time.perf_counter() - t
-    say(f"shape diameter: median {float(np.median(sdf)):.3g}, range "
-        f"{float(sdf.min()):.3g}–{float(sdf.max()):.3g} ({timings['sdf']:.2f} s)")
+    say(f"shape diameter: median {float(np.median(sdf)) * unit:.3g}, range "
+        f"{float(sdf.min()) * unit:.3g}–{float(sdf.max()) * unit:.3g} ({timings['sdf']:.2f} s)")
     return sdf
 
 
@@ -410,15 +412,19 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     graph = load(source, bridge=bridge, max_vertices=max_vertices, points=points, k=k)
+    # Everything from here on runs in the model's own frame, on coordinates that are the same
+    # bits for every rigid placement and choice of units; only the result turns back.
+    graph, axes, scale, center = canonical(graph)
     timings["load"] = time.perf_counter() - t0
     _describe(graph, say)
-    sdf = _shape_diameter(graph, p, say, timings)
+    sdf = _shape_diameter(graph, p, say, timings, scale)
 
     t = time.perf_counter()
     result = contract(graph, p, sdf=sdf)
     jax.block_until_ready(result.normalised)
     timings["contract"] = time.perf_counter() - t
-    return _finish(graph, result, sdf, p, segments, reliable, say, timings, t0)
+    return _finish(graph, result, sdf, p, segments, reliable, say, timings,
+                   t0).in_frame(axes, scale, center)
 
 
 def _finish(graph: MeshGraph, result, sdf, p: ContractionParams, segments: bool, reliable,

@@ -1,5 +1,6 @@
 import numpy as np
 import trimesh
+from scipy.spatial.transform import Rotation
 
 import jaxskel
 from jaxskel.meshgraph import MeshGraph
@@ -58,6 +59,26 @@ def test_units_and_rigid_motion_do_not_change_normalised_graph(rng):
     np.testing.assert_array_equal(g1.ring, g2.ring)
     np.testing.assert_allclose(g2.positions, g1.positions @ q.T, atol=1e-9)
     np.testing.assert_allclose(g2.vertices, v2, rtol=1e-12, atol=1e-9)
+
+
+def test_the_canonical_twin_has_the_same_bits_for_every_placement():
+    from jaxskel.meshgraph import canonical
+
+    f = jaxskel.shapes.quadruped(resolution=24)
+    q = Rotation.from_euler("zyx", [2.1, -0.4, 0.9]).as_matrix()
+    shift = np.array([10.0, -3.0, 7.0])
+    g1 = jaxskel.load((f.vertices, f.faces))
+    g2 = jaxskel.load(((f.vertices @ q.T) * 250.0 + shift, f.faces))
+    # Turned into the principal frame, the two differ in their last bits ...
+    assert not np.array_equal(g1.positions @ g1.axes, g2.positions @ g2.axes)
+    (t1, *frame1), (t2, *frame2) = canonical(g1), canonical(g2)
+    # ... and on the grid they are the same numbers.
+    np.testing.assert_array_equal(t1.positions, t2.positions)
+    np.testing.assert_array_equal(t1.input_vertices, t2.input_vertices)
+    assert t1.scale == 1.0 and not t1.center.any()
+    for g, t, (axes, scale, center) in ((g1, t1, frame1), (g2, t2, frame2)):
+        back = (t.input_vertices @ axes.T) * scale + center
+        np.testing.assert_allclose(back, g.input_vertices, atol=2.0 ** -26 * scale)
 
 
 def test_touching_components_are_bridged():

@@ -112,6 +112,21 @@ def test_rigid_motion_and_units_give_the_same_skeleton_node_for_node():
     np.testing.assert_allclose((s2.nodes - shift) / 250.0 @ q, s.nodes, atol=1e-8 * diag)
 
 
+def test_a_turned_real_mesh_gives_the_same_skeleton():
+    # Teddy (13.8k vertices, decimated to 10k): in the input's frame, one of the kernel's
+    # 43,008 float32 coordinates rounded the other way after a rotation, and the decimation
+    # and the clean-up followed rounding too: 39 nodes against 40 and 45.
+    m = trimesh.load(data_file("meshes/tendocat/teddy.off"), process=False)
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    q = Rotation.random(random_state=2).as_matrix()
+    s = jaxskel.skeletonize((v, f))
+    s2 = jaxskel.skeletonize((v @ q.T + [3.0, -1.0, 2.0], f))
+    np.testing.assert_array_equal(s2.vertex_node, s.vertex_node)
+    np.testing.assert_array_equal(s2.edges, s.edges)
+    diag = np.linalg.norm(np.ptp(v, axis=0))
+    np.testing.assert_allclose((s2.nodes - [3.0, -1.0, 2.0]) @ q, s.nodes, atol=1e-9 * diag)
+
+
 def test_segment_skeleton_is_coarse_and_inside():
     f = figure("y_shape", 30)
     s = jaxskel.skeletonize((f.vertices, f.faces), segments=True)
