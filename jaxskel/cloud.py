@@ -390,7 +390,7 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
     >>> g.n, int(g.ring_mask.sum(axis=1).min()) >= 5
     (642, True)
     """
-    from .meshgraph import MeshGraph, _weld, neighbourhoods
+    from .meshgraph import MeshGraph, _weld, centre_and_scale, neighbourhoods
 
     x_in = np.asarray(points, dtype=np.float64)
     if x_in.ndim != 2 or x_in.shape[1] != 3:
@@ -462,8 +462,7 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
         smoothed = C.CLOUD_SMOOTHING_STEPS
         x = project_to_planes(x, idx, smoothed)
         idx = cKDTree(x).query(x, k=k + 1)[1][:, 1:]
-    center = x.mean(axis=0)
-    scale = float(np.sqrt(np.mean(np.sum((x - center) ** 2, axis=1))))
+    center, scale = centre_and_scale(x)
     pos = (x - center) / scale  # the neighbours do not depend on the frame
     sv = np.linalg.svd(pos - pos.mean(axis=0), compute_uv=False)
     if sv[1] <= 1e-9 * sv[0]:

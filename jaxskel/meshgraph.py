@@ -211,6 +211,13 @@ def principal_axes(points: np.ndarray) -> np.ndarray:
     return axes
 
 
+def centre_and_scale(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """The mean of ``points`` (m, 3) and their RMS distance from it: the normalised frame's
+    origin and unit."""
+    center = points.mean(axis=0)
+    return center, float(np.sqrt(np.mean(np.sum((points - center) ** 2, axis=1))))
+
+
 def snap(x: np.ndarray) -> np.ndarray:
     """``x`` rounded to multiples of ``C.SNAP`` (an absolute grid, for coordinates of a frame
     whose RMS radius is 1).
@@ -429,8 +436,7 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
 
         # In the model's own frame, on the grid: quadric collapse follows rounding (the order of
         # near-equal costs), so a turned copy of the mesh would otherwise decimate differently.
-        c0 = pos.mean(axis=0)
-        s0 = float(np.sqrt(np.mean(np.sum((pos - c0) ** 2, axis=1))))
+        c0, s0 = centre_and_scale(pos)
         axes0 = principal_axes(pos)
         coarse = decimate(snap((pos - c0) / s0 @ axes0), faces_g, int(max_vertices))
         if coarse is not None:
@@ -438,8 +444,7 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
             pos, faces_g, mapping = coarse
             pos = (pos @ axes0.T) * s0 + c0
             vertex_of_input = mapping[vertex_of_input]
-    center = pos.mean(axis=0)
-    scale = float(np.sqrt(np.mean(np.sum((pos - center) ** 2, axis=1))))
+    center, scale = centre_and_scale(pos)
     positions = (pos - center) / scale
     keys, inverse, _ = _undirected_edges(faces_g)
     per_edge = np.bincount(inverse, minlength=len(keys))
