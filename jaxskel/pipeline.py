@@ -400,6 +400,13 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
     Skeleton
         Coordinates in the input's units; ``vertex_node`` covers every input vertex.
 
+    Notes
+    -----
+    The work runs on the graph's canonical twin (:func:`jaxskel.meshgraph.canonical`), whose
+    coordinates are the same bits for every rigid placement and choice of units, so a moved or
+    rescaled input gives the same skeleton, moved or rescaled (except where two principal
+    variances of the model are equal, which leaves its frame to the placement).
+
     Examples
     --------
     >>> import jaxskel
