@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -230,22 +231,43 @@ def snap(x: np.ndarray) -> np.ndarray:
     return np.round(np.asarray(x, dtype=np.float64) / C.SNAP) * C.SNAP
 
 
-def canonical(graph: MeshGraph) -> tuple[MeshGraph, np.ndarray, float, np.ndarray]:
+class Frame(NamedTuple):
+    """A similarity from the input's frame into a model's own: ``y = (x − center) / scale @
+    axes`` on the grid of :func:`snap` (:meth:`into`), and back (:meth:`back`)."""
+
+    axes: np.ndarray      # (3, 3) principal axes as columns
+    scale: float          # RMS radius, input units
+    center: np.ndarray    # (3,) mean, input units
+
+    @classmethod
+    def of(cls, points: np.ndarray) -> Frame:
+        center, scale = centre_and_scale(points)
+        return cls(principal_axes(points), scale, center)
+
+    def into(self, x: np.ndarray) -> np.ndarray:
+        """(..., 3) input coordinates in this frame, snapped."""
+        return snap((np.asarray(x) - self.center) / self.scale @ self.axes)
+
+    def back(self, y: np.ndarray) -> np.ndarray:
+        """(..., 3) coordinates of this frame in the input's."""
+        return (np.asarray(y) @ self.axes.T) * self.scale + self.center
+
+
+def canonical(graph: MeshGraph) -> tuple[MeshGraph, Frame]:
     """The graph in its model's own frame: principal axes, RMS radius 1, every coordinate on
-    the grid of :func:`snap`. Returns ``(twin, axes, scale, center)``; a point ``y`` of the
-    twin is ``(y @ axes.T) * scale + center`` in the input's frame and units.
+    the grid of :func:`snap`. Returns the twin and the :class:`Frame` that maps it back.
 
     Two placements (rigid motions, changes of units) of one model give twins with the same
     bits, so everything computed on the twin, by any arithmetic, is the same for both; only
     the final turn back into the input's frame rounds differently. (Where two principal
     variances are equal, the axes in their plane follow the placement, and so does the twin.)
     """
-    axes, scale, center = graph.axes, graph.scale, graph.center
-    normals = None if graph.normals is None else graph.normals @ axes
-    twin = replace(graph, positions=snap(graph.positions @ axes),
-                   input_vertices=snap((graph.input_vertices - center) / scale @ axes),
+    frame = Frame(graph.axes, graph.scale, graph.center)
+    normals = None if graph.normals is None else graph.normals @ frame.axes
+    twin = replace(graph, positions=snap(graph.positions @ frame.axes),
+                   input_vertices=frame.into(graph.input_vertices),
                    center=np.zeros(3), scale=1.0, normals=normals)
-    return twin, axes, scale, center
+    return twin, frame
 
 
 def _weld(vertices: np.ndarray, tol: float) -> np.ndarray:
@@ -436,13 +458,12 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
 
         # In the model's own frame, on the grid: quadric collapse follows rounding (the order of
         # near-equal costs), so a turned copy of the mesh would otherwise decimate differently.
-        c0, s0 = centre_and_scale(pos)
-        axes0 = principal_axes(pos)
-        coarse = decimate(snap((pos - c0) / s0 @ axes0), faces_g, int(max_vertices))
+        own = Frame.of(pos)
+        coarse = decimate(own.into(pos), faces_g, int(max_vertices))
         if coarse is not None:
             report["decimated_from"] = len(pos)
             pos, faces_g, mapping = coarse
-            pos = (pos @ axes0.T) * s0 + c0
+            pos = own.back(pos)
             vertex_of_input = mapping[vertex_of_input]
     center, scale = centre_and_scale(pos)
     positions = (pos - center) / scale

@@ -421,17 +421,16 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
     graph = load(source, bridge=bridge, max_vertices=max_vertices, points=points, k=k)
     # Everything from here on runs in the model's own frame, on coordinates that are the same
     # bits for every rigid placement and choice of units; only the result turns back.
-    graph, axes, scale, center = canonical(graph)
+    graph, frame = canonical(graph)
     timings["load"] = time.perf_counter() - t0
     _describe(graph, say)
-    sdf = _shape_diameter(graph, p, say, timings, scale)
+    sdf = _shape_diameter(graph, p, say, timings, frame.scale)
 
     t = time.perf_counter()
     result = contract(graph, p, sdf=sdf)
     jax.block_until_ready(result.normalised)
     timings["contract"] = time.perf_counter() - t
-    return _finish(graph, result, sdf, p, segments, reliable, say, timings,
-                   t0).in_frame(axes, scale, center)
+    return _finish(graph, result, sdf, p, segments, reliable, say, timings, t0).in_frame(frame)
 
 
 def _finish(graph: MeshGraph, result, sdf, p: ContractionParams, segments: bool, reliable,

@@ -423,11 +423,11 @@ class Skeleton:
         except (OSError, json.JSONDecodeError) as exc:
             raise InputError(f"jaxskel.Skeleton.load({str(path)!r}): {exc}") from exc
 
-    def in_frame(self, axes: np.ndarray, scale: float, center: np.ndarray) -> Skeleton:
-        """The skeleton moved from a model's own frame (:func:`jaxskel.meshgraph.canonical`)
-        into the input's: nodes ``(y @ axes.T) * scale + center``, radii ``× scale``."""
-        return replace(self, nodes=(self.nodes @ np.asarray(axes).T) * scale + center,
-                       radii=self.radii * scale)
+    def in_frame(self, frame) -> Skeleton:
+        """The skeleton moved from a model's own frame into the input's, by the
+        :class:`jaxskel.meshgraph.Frame` of :func:`jaxskel.meshgraph.canonical`: nodes through
+        ``frame.back``, radii ``× frame.scale``."""
+        return replace(self, nodes=frame.back(self.nodes), radii=self.radii * frame.scale)
 
     def with_(self, **kw) -> Skeleton:
         """A copy with some fields replaced."""

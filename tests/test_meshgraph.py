@@ -71,14 +71,14 @@ def test_the_canonical_twin_has_the_same_bits_for_every_placement():
     g2 = jaxskel.load(((f.vertices @ q.T) * 250.0 + shift, f.faces))
     # Turned into the principal frame, the two differ in their last bits ...
     assert not np.array_equal(g1.positions @ g1.axes, g2.positions @ g2.axes)
-    (t1, *frame1), (t2, *frame2) = canonical(g1), canonical(g2)
+    (t1, frame1), (t2, frame2) = canonical(g1), canonical(g2)
     # ... and on the grid they are the same numbers.
     np.testing.assert_array_equal(t1.positions, t2.positions)
     np.testing.assert_array_equal(t1.input_vertices, t2.input_vertices)
     assert t1.scale == 1.0 and not t1.center.any()
-    for g, t, (axes, scale, center) in ((g1, t1, frame1), (g2, t2, frame2)):
-        back = (t.input_vertices @ axes.T) * scale + center
-        np.testing.assert_allclose(back, g.input_vertices, atol=2.0 ** -26 * scale)
+    for g, t, frame in ((g1, t1, frame1), (g2, t2, frame2)):
+        np.testing.assert_allclose(frame.back(t.input_vertices), g.input_vertices,
+                                   atol=2.0 ** -26 * frame.scale)
 
 
 def test_touching_components_are_bridged():
