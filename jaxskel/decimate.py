@@ -37,6 +37,37 @@ def _euler(n: int, faces: np.ndarray) -> int:
     return n - len(_edge_counts(faces)) + len(faces)
 
 
+def _drop_fins(v2: np.ndarray, f2: np.ndarray, mapping: np.ndarray):
+    """Remove every face that occurs more than once (as a vertex set) and the vertices left
+    without a face.
+
+    Quadric collapse now and then folds a thin spot into a *fin*: two copies of one triangle
+    glued along their edges, whose edges then have four faces and whose tip vertex (valence 2)
+    bounds nothing. Dropping both copies gives back a closed manifold of the same genus
+    (the subdivided camel decimated to 10k vertices: one fin, Euler characteristic 3 → 2, where
+    the retries before went up to 15k vertices). Input vertices that had collapsed into a
+    dropped vertex go to the nearest vertex that stays.
+    """
+    key = np.sort(f2, axis=1)
+    _, inverse, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    single = count[inverse.reshape(-1)] == 1
+    if single.all():
+        return v2, f2, mapping
+    f2 = f2[single]
+    used = np.zeros(len(v2), bool)
+    used[f2.reshape(-1)] = True
+    if not used.any():
+        return v2, f2, mapping
+    new_index = np.cumsum(used) - 1
+    if not used.all():
+        from scipy.spatial import cKDTree
+
+        lost = np.flatnonzero(~used)
+        new_index[lost] = new_index[np.flatnonzero(used)[
+            cKDTree(v2[used]).query(v2[lost])[1]]]
+    return v2[used], new_index[f2], np.where(mapping >= 0, new_index[mapping], -1)
+
+
 def decimate(vertices: np.ndarray, faces: np.ndarray, max_vertices: int
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Decimate a mesh to about ``max_vertices`` vertices, keeping its topology.
@@ -75,15 +106,16 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, max_vertices: int
             vertices, faces.astype(np.int32), target_count=count, return_collapses=True)
         _, _, mapping = fast_simplification.replay_simplification(
             vertices, faces.astype(np.int32), collapses)
-        f2 = np.asarray(f2, dtype=np.int64)
-        mapping = np.asarray(mapping, dtype=np.int64)
+        v2, f2, mapping = _drop_fins(np.asarray(v2, dtype=np.float64),
+                                     np.asarray(f2, dtype=np.int64),
+                                     np.asarray(mapping, dtype=np.int64))
         ok = (len(f2) > 0 and mapping.min() >= 0 and mapping.max() < len(v2)
               and len(unique_values(f2)) == len(v2) and _euler(len(v2), f2) == chi
               and (not closed or bool(np.all(_edge_counts(f2) == 2))))
         if ok:
             # Positions of the decimated vertices: the optimal quadric points. Degenerate
             # triangles are removed later by the graph's own cleaning.
-            return np.asarray(v2, dtype=np.float64), f2, mapping
+            return v2, f2, mapping
     warnings.warn(
         f"jaxskel: decimating the {len(vertices)}-vertex mesh changed its topology; "
         "contracting at full resolution.", ContractionWarning, stacklevel=3)

@@ -8,6 +8,8 @@ import jaxskel
 from jaxskel import ContractionWarning
 from jaxskel.meshgraph import build
 
+from .conftest import data_file
+
 
 def _fine_torus():
     t = trimesh.creation.torus(1.0, 0.3, major_sections=160, minor_sections=64)
@@ -49,3 +51,32 @@ def test_missing_package_warns_and_keeps_full_resolution(monkeypatch):
     with pytest.warns(ContractionWarning, match="jaxskel\\[large\\]"):
         g = build(v, f, max_vertices=2000)
     assert g.n == len(v) and "decimated_from" not in g.report
+
+
+def test_a_fin_left_by_the_collapse_is_dropped_with_its_tip():
+    from jaxskel.decimate import _drop_fins
+
+    s = trimesh.creation.icosphere(subdivisions=2)
+    v, f = np.asarray(s.vertices), np.asarray(s.faces)
+    a, b = f[0, 0], f[0, 1]
+    tip = len(v)
+    # Two copies of one triangle glued along their edges: edge (a, b) in four faces.
+    v_fin = np.vstack([v, 0.5 * (v[a] + v[b]) * 1.01])
+    f_fin = np.vstack([f, [[a, b, tip], [b, a, tip]]])
+    mapping = np.r_[np.arange(len(v)), tip, tip, -1]
+    v2, f2, m2 = _drop_fins(v_fin, f_fin, mapping)
+    assert len(v2) == len(v) and np.array_equal(f2, f)
+    assert m2[len(v)] in (a, b) and m2[len(v) + 1] == m2[len(v)] and m2[-1] == -1
+    assert np.array_equal(m2[: len(v)], np.arange(len(v)))
+
+
+def test_the_subdivided_camel_decimates_to_the_cap():
+    """Its quadric collapse to 10k vertices leaves one fin; without the repair the retries
+    contracted it at 15k vertices."""
+    pytest.importorskip("fast_simplification")
+    m = trimesh.load(data_file("poses/sumner_camel_gallop_pyfm/camel-gallop-03.off"),
+                     process=False, force="mesh")
+    v, f = trimesh.remesh.subdivide(np.asarray(m.vertices), np.asarray(m.faces))
+    g = build(v, f, max_vertices=10_000)
+    assert g.report["decimated_from"] == len(v) and g.n <= 10_100
+    assert g.report["closed"] and jaxskel.quality.genus(g.faces, g.n) == 0
