@@ -110,8 +110,12 @@ class ContractionParams:
     cg_inner_iterations : int
         Steps of each inner Jacobi-CG solve (``preconditioner="jacobi"`` only).
     multigrid_cycles, multigrid_degree, multigrid_gamma : int
-        Multigrid only: stationary cycles per ``P⁻¹``, Chebyshev smoothing steps, and coarse
+        Multigrid only: cycles per ``P⁻¹``, Chebyshev smoothing steps, and coarse
         repetitions (1: V-cycle, 2: W-cycle); see :func:`jaxskel.multigrid.vcycle`.
+    multigrid_low : float
+        Multigrid only: the cycles of each ``P⁻¹`` are accelerated by the Chebyshev polynomial
+        of ``[multigrid_low, alpha]`` (:func:`jaxskel.multigrid.apply_inverse`); 0 repeats them
+        as a stationary iteration. Static.
     dtype : str
         Floating-point type of the kernel: ``"float32"`` (default: half the memory traffic of
         every gather; 5-12% faster warm on a 2-core CPU, where the number of gathers rather
@@ -143,6 +147,7 @@ class ContractionParams:
     multigrid_cycles: int = _static(2)
     multigrid_degree: int = _static(3)
     multigrid_gamma: int = _static(2)
+    multigrid_low: float = _static(mg.CHEBYSHEV_LOW)
     dtype: str = _static("float32")
 
     def __post_init__(self):
@@ -300,8 +305,8 @@ def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams, hierarchy=None
         levels = mg.setup(hierarchy, wl[:, None] * wp, wh)
 
         def p_inv(r):
-            return mg.apply_inverse(levels, r, p.multigrid_cycles, degree=p.multigrid_degree,
-                                    gamma=p.multigrid_gamma)
+            return mg.apply_inverse(levels, r, p.multigrid_cycles, low=p.multigrid_low or None,
+                                    degree=p.multigrid_degree, gamma=p.multigrid_gamma)
     else:
         sq = jnp.sqrt(wl)
 

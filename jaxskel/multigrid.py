@@ -78,6 +78,13 @@ COARSEST_MAX = 4096
 #: a decimated mesh has a few of 12-16, and a table as wide as the largest degree spent 60% of
 #: every product on padding (decimated camel, 10k vertices: mean degree 5.9, table width 16).
 TABLE_WIDTH = 8
+#: Lower end of the interval on which :func:`jaxskel.contraction.step` accelerates its cycles by
+#: Chebyshev (:func:`apply_inverse`). One W-cycle maps the contraction's ``P`` onto about
+#: ``[0.27, 1.48]`` (Lanczos, camel ×4 and the quadruped r88 decimated to 10k vertices), but the
+#: outer CG, which sees each approximate ``P⁻¹`` twice, came out best with a lower end below
+#: that: total CG iterations of r88 / camel ×4 75 / 188 stationary, 65 / 159 at 0.27, 63 / 150
+#: at 0.2, 65 / 151 at 0.15, 69 / 158 at 0.1.
+CHEBYSHEV_LOW = 0.2
 #: Relative shift added to the coarsest diagonal before inverting it, so that a component with
 #: ``c = 0`` (singular Laplacian block) still gives a finite inverse.
 COARSEST_SHIFT = 1e-12
@@ -643,16 +650,28 @@ def vcycle(levels: Levels, r: jax.Array, *, degree: int = 2, ratio: float = 4.0,
     return z[:, 0] if vec else z
 
 
-def apply_inverse(levels: Levels, r: jax.Array, cycles: int = 1, **cycle) -> jax.Array:
-    """``cycles`` stationary multigrid iterations on ``M z = r`` from zero: a fixed SPD
-    approximation of ``M⁻¹`` (``cycles = 1`` is :func:`vcycle` itself).
+def apply_inverse(levels: Levels, r: jax.Array, cycles: int = 1, *, low: float | None = None,
+                  **cycle) -> jax.Array:
+    """``cycles`` multigrid iterations on ``M z = r`` from zero, stationary or
+    Chebyshev-accelerated: a fixed SPD approximation of ``M⁻¹`` (``cycles = 1`` is
+    :func:`vcycle` itself).
 
-    With ``μ(BM) ⊂ (0, 2)`` the map ``(1 − (1 − BM)^k) M⁻¹`` is SPD for every ``k`` and its
-    error shrinks in the energy norm with each cycle, which costs one more product with ``M``.
-    That bound holds for an even ``gamma`` with ``alpha < 2`` (``μ ⊂ (0, α)``, see the module
-    notes) and for any ``gamma`` with ``alpha ≤ 1`` (``μ ⊂ (0, 1]``); a V-cycle over-corrected by
-    ``alpha > 1`` can reach ``μ > 2``, where repeating it diverges, so that combination is refused
-    for ``cycles > 1``.
+    Write ``μ`` for the spectrum of ``BM`` (``B`` one cycle). The iterations give
+    ``(1 − ρ(BM)) M⁻¹`` for a polynomial ``ρ`` of degree ``cycles`` with ``ρ(0) = 1``:
+
+    * stationary (``low=None``): ``ρ(μ) = (1 − μ)^k``, SPD with an error that shrinks in the
+      energy norm with each cycle when ``μ ⊂ (0, 2)``;
+    * Chebyshev (``low`` given): ``ρ`` is the scaled Chebyshev polynomial of ``[low, hi]``,
+      ``hi`` the bound of ``μ`` (``alpha`` for an even ``gamma``, 1 for ``alpha ≤ 1``; see the
+      module notes), the smallest ``max |ρ|`` on that interval (Saad, *Iterative Methods*,
+      Alg. 12.1, with the cycle in place of the Jacobi step). ``ρ < 1`` on ``(0, low + hi)``,
+      which holds the whole spectrum, so the map is SPD for every ``low > 0``; below ``low``
+      it converges as the stationary iteration does.
+
+    Both cost ``cycles`` cycles and ``cycles − 1`` products with ``M`` (the loop's last product
+    is wasted). The stationary bound holds for an even ``gamma`` with ``alpha < 2`` and for any
+    ``gamma`` with ``alpha ≤ 1``; a V-cycle over-corrected by ``alpha > 1`` can reach
+    ``μ > 2``, where repeating it diverges, so that combination is refused for ``cycles > 1``.
 
     Parameters
     ----------
@@ -660,6 +679,8 @@ def apply_inverse(levels: Levels, r: jax.Array, cycles: int = 1, **cycle) -> jax
     r : (n, d) or (n,) float
     cycles : int
         ``≥ 1``.
+    low : float, optional
+        Lower end of the Chebyshev interval, in ``(0, hi)``; None: stationary cycles.
     **cycle
         Options of :func:`vcycle`.
 
@@ -675,15 +696,41 @@ def apply_inverse(levels: Levels, r: jax.Array, cycles: int = 1, **cycle) -> jax
                          f"needs alpha <= 1 (got {alpha}); use an even gamma or one cycle.")
     vec = r.ndim == 1
     r2 = r[:, None] if vec else r
-    if cycles == 1:
+    if cycles == 1:  # (one Chebyshev step is the cycle times a constant, which CG ignores)
         z = vcycle(levels, r2, **cycle)
     else:
-        # As a loop from zero: one copy of the cycle to compile (the first product, with
-        # z = 0, is wasted).
-        z = jax.lax.fori_loop(
-            0, cycles, lambda _, z: z + vcycle(levels, r2 - level_matvec(levels, 0, z), **cycle),
-            jnp.zeros_like(r2))
+        old, new = (c.astype(r2.dtype) for c in _iteration_weights(
+            cycles, low, alpha if gamma % 2 == 0 else 1.0))
+
+        # Step k: dx ← old_k·dx + new_k·B(res), z ← z + dx, res ← res − M dx. As a loop:
+        # one copy of the cycle to compile.
+        def step(k, s):
+            z, dx, res = s
+            dx = old[k] * dx + new[k] * vcycle(levels, res, **cycle)
+            return z + dx, dx, res - level_matvec(levels, 0, dx)
+
+        zero = jnp.zeros_like(r2)
+        z = jax.lax.fori_loop(0, cycles, step, (zero, zero, r2))[0]
     return z[:, 0] if vec else z
+
+
+def _iteration_weights(cycles: int, low: float | None, hi) -> tuple[jax.Array, jax.Array]:
+    """The coefficients ``old_k``, ``new_k`` (cycles,) of :func:`apply_inverse`'s steps:
+    0 and 1 for stationary cycles, the three-term Chebyshev recurrence on ``[low, hi]``
+    otherwise."""
+    if low is None:
+        return jnp.zeros(cycles), jnp.ones(cycles)
+    if not 0.0 < low < hi:
+        raise ValueError(f"multigrid.apply_inverse: low must lie in (0, {hi}), got {low}.")
+    theta, delta = 0.5 * (hi + low), 0.5 * (hi - low)
+    sigma = theta / delta
+    old, new, rho = [0.0], [1.0 / theta], 1.0 / sigma
+    for _ in range(cycles - 1):
+        rho_next = 1.0 / (2.0 * sigma - rho)
+        old.append(rho_next * rho)
+        new.append(2.0 * rho_next / delta)
+        rho = rho_next
+    return jnp.asarray(old), jnp.asarray(new)
 
 
 def solve(levels: Levels, matvec, b: jax.Array, x0: jax.Array | None = None, *,

@@ -143,6 +143,18 @@ def test_preconditioners_agree():
         assert np.all(np.asarray(r.history.cg_residual)[np.asarray(r.history.active)] <= 1e-11)
 
 
+def test_chebyshev_cycles_need_fewer_cg_iterations_than_stationary_ones():
+    f = figure("double_torus")
+    g = jaxskel.load((f.vertices, f.faces))
+    counts = []
+    for low in (0.0, ContractionParams().multigrid_low):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ContractionWarning)
+            r = jaxskel.contract(g, ContractionParams(multigrid_low=low))
+        counts.append(int(np.sum(np.asarray(r.history.cg_iterations))))
+    assert counts[1] < 0.95 * counts[0], counts
+
+
 def test_size_buckets():
     assert size_bucket(10) == 256
     for n in (300, 1000, 1793, 5000, 123457):

@@ -337,7 +337,8 @@ def test_dense_inverse_matches_numpy():
         np.testing.assert_allclose(inv @ a, np.eye(n), atol=1e-8)
 
 
-@pytest.mark.parametrize("variant", [dict(), dict(degree=3), dict(gamma=1, alpha=1.0)])
+@pytest.mark.parametrize("variant", [dict(), dict(degree=3), dict(gamma=1, alpha=1.0),
+                                     dict(low=mg.CHEBYSHEV_LOW), dict(low=0.3, gamma=1, alpha=1.0)])
 def test_stationary_cycles_are_spd_and_converge(variant):
     cs = case("torus")
     w, c = _operator(cs, "hard")
@@ -358,8 +359,16 @@ def test_stationary_cycles_are_spd_and_converge(variant):
         assert abs(float(jnp.vdot(u, z[:, 1:2]) - jnp.vdot(v, z[:, :1]))) <= 1e-10 * scale
         assert float(jnp.vdot(u, z[:, :1])) > 0
     assert errs[0] > errs[1] > errs[2]
+    cycle = {k: v for k, v in variant.items() if k != "low"}
     np.testing.assert_allclose(mg.apply_inverse(lv, r[:, 0], 1, **variant),
-                               mg.vcycle(lv, r, **variant)[:, 0], rtol=1e-9, atol=1e-12)
+                               mg.vcycle(lv, r, **cycle)[:, 0], rtol=1e-9, atol=1e-12)
+
+
+def test_a_chebyshev_interval_must_lie_under_the_cycles_bound():
+    cs = case("torus")
+    lv = jax.jit(mg.setup)(cs.h, *_operator(cs, "hard"))
+    with pytest.raises(ValueError, match="low"):
+        mg.apply_inverse(lv, _rhs(cs.n), 2, low=1.6)
 
 
 def test_repeated_v_cycles_need_alpha_at_most_one():
