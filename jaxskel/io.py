@@ -9,30 +9,54 @@ own order and units; cleaning happens later, in :mod:`jaxskel.meshgraph` and
 from __future__ import annotations
 
 import os
+import sys
 import warnings
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
-import trimesh
 
 from .errors import InputError
 
 
+def _trimesh():
+    """trimesh, imported on first use: arrays and the files read here (plain OFF, MEDIT) never
+    need it, and its import (with networkx) is 0.25-0.27 s of every command-line start."""
+    import trimesh
+
+    return trimesh
+
+
+def _is_a(obj, *kinds: str) -> bool:
+    """``isinstance(obj, trimesh.<kind>)`` for any of ``kinds``, without importing trimesh:
+    while it was never imported, nothing is one of its objects."""
+    tm = sys.modules.get("trimesh")
+    return tm is not None and isinstance(obj, tuple(getattr(tm, k) for k in kinds))
+
+
+class _Mesh(NamedTuple):
+    """A triangle mesh read without trimesh: vertices (N, 3) float64, faces (F, 3) int64."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
 def _from_trimesh(obj, where: str) -> tuple[np.ndarray, np.ndarray]:
-    if isinstance(obj, trimesh.Scene):
-        geoms = [g for g in obj.dump() if isinstance(g, trimesh.Trimesh)]
+    if _is_a(obj, "Scene"):
+        tm = _trimesh()
+        geoms = [g for g in obj.dump() if isinstance(g, tm.Trimesh)]
         if not geoms:
             raise InputError(
                 f"{where}: the scene holds no triangle mesh (only points, paths or nothing). "
                 "Pass a file with faces."
             )
-        obj = trimesh.util.concatenate(geoms)
-    if isinstance(obj, trimesh.PointCloud):
+        obj = tm.util.concatenate(geoms)
+    if _is_a(obj, "PointCloud"):
         raise InputError(
             f"{where}: this is a point cloud with no faces; jaxskel.load reads it as a cloud, "
             "read_mesh needs triangles."
         )
-    if not isinstance(obj, trimesh.Trimesh):
+    if not isinstance(obj, _Mesh) and not _is_a(obj, "Trimesh"):
         raise InputError(f"{where}: cannot read a {type(obj).__name__} as a triangle mesh.")
     return np.asarray(obj.vertices, dtype=np.float64), np.asarray(obj.faces, dtype=np.int64)
 
@@ -105,7 +129,7 @@ def _read_table(path: Path, where: str) -> np.ndarray:
 def is_point_source(source) -> bool:
     """True for inputs that are point clouds by their type or file suffix (PLY files without
     faces are recognised only once read: see :func:`read_points`)."""
-    if isinstance(source, trimesh.PointCloud):
+    if _is_a(source, "PointCloud"):
         return True
     if isinstance(source, (str, os.PathLike)):
         return Path(source).suffix.lower() in POINT_SUFFIXES
@@ -146,9 +170,9 @@ def read_points(source, name: str = "jaxskel.load"):
             table = _read_table(path, where)
         else:
             source = _load_file(path, where)
-    if isinstance(source, trimesh.PointCloud):
+    if _is_a(source, "PointCloud"):
         table = np.asarray(source.vertices, dtype=np.float64)
-    elif isinstance(source, (trimesh.Trimesh, trimesh.Scene)):
+    elif isinstance(source, _Mesh) or _is_a(source, "Trimesh", "Scene"):
         raise InputError(f"{where}: the file holds a mesh, not a point cloud.")
     elif table is None:
         table = np.asarray(source, dtype=np.float64)
@@ -172,17 +196,17 @@ def read(source, name: str = "jaxskel.load"):
         path = Path(source)
         where = f"{name}({str(path)!r})"
         obj = _load_file(path, where)
-        if isinstance(obj, trimesh.PointCloud) or (
-                isinstance(obj, trimesh.Scene) and obj.geometry
-                and all(isinstance(g, trimesh.PointCloud) for g in obj.geometry.values())):
-            if isinstance(obj, trimesh.Scene):
-                obj = trimesh.PointCloud(np.concatenate([g.vertices for g in obj.dump()]))
+        if _is_a(obj, "PointCloud") or (
+                _is_a(obj, "Scene") and obj.geometry
+                and all(_is_a(g, "PointCloud") for g in obj.geometry.values())):
+            if _is_a(obj, "Scene"):
+                obj = _trimesh().PointCloud(np.concatenate([g.vertices for g in obj.dump()]))
             return ("points", *read_points(obj, where))
         return ("mesh", *validate(*_from_trimesh(obj, where), where))
     return ("mesh", *read_mesh(source, name))
 
 
-def _read_medit(path: Path, where: str) -> trimesh.Trimesh:
+def _read_medit(path: Path, where: str) -> _Mesh:
     """A MEDIT ``.mesh`` file (libigl, TetGen): its triangles, or the boundary of its tets."""
     tokens = path.read_text(encoding="utf-8", errors="replace").split()
     sections: dict[str, np.ndarray] = {}
@@ -217,7 +241,7 @@ def _read_medit(path: Path, where: str) -> trimesh.Trimesh:
         faces = tri[count[inverse] == 1]
     else:
         faces = np.zeros((0, 3), np.int64)
-    return trimesh.Trimesh(vertices, faces, process=False)
+    return _Mesh(vertices, faces)
 
 
 def unique_values(values) -> np.ndarray:
@@ -257,7 +281,7 @@ def _check_file(path: Path, where: str) -> None:
         raise InputError(f"{where}: the file is empty.")
 
 
-def _read_off(path: Path) -> trimesh.Trimesh | None:
+def _read_off(path: Path) -> _Mesh | None:
     """A plain ASCII OFF file of triangles, read by two numpy parses; None for anything else
     (comments, colours, polygons, binary), which trimesh reads.
 
@@ -289,7 +313,7 @@ def _read_off(path: Path) -> trimesh.Trimesh | None:
         f = np.fromstring(b" ".join(lines[i + nv:]), dtype=np.int64, sep=" ")
     if v.size != 3 * nv or f.size != 4 * nf or not np.all(f[::4] == 3):
         return None
-    return trimesh.Trimesh(v.reshape(nv, 3), f.reshape(nf, 4)[:, 1:], process=False)
+    return _Mesh(v.reshape(nv, 3), f.reshape(nf, 4)[:, 1:])
 
 
 def _load_file(path: Path, where: str):
@@ -302,7 +326,7 @@ def _load_file(path: Path, where: str):
             return mesh
     try:
         # process=False keeps the file's vertex order, so vertex_node indexes the input.
-        return trimesh.load(str(path), process=False, maintain_order=True)
+        return _trimesh().load(str(path), process=False, maintain_order=True)
     except Exception as exc:  # trimesh raises many types for bad files
         raise InputError(
             f"{where}: the file could not be read as a mesh ({exc}). "
@@ -336,7 +360,7 @@ def read_mesh(source, name: str = "jaxskel.load") -> tuple[np.ndarray, np.ndarra
         path = Path(source)
         obj = _load_file(path, f"{name}({str(path)!r})")
         vertices, faces = _from_trimesh(obj, f"{name}({str(path)!r})")
-    elif isinstance(source, (trimesh.Trimesh, trimesh.Scene, trimesh.PointCloud)):
+    elif _is_a(source, "Trimesh", "Scene", "PointCloud"):
         vertices, faces = _from_trimesh(source, name)
     elif isinstance(source, (tuple, list)) and len(source) == 2 or (
             hasattr(source, "vertices") and hasattr(source, "faces")):

@@ -23,7 +23,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 from .errors import InputError
 
@@ -676,6 +675,8 @@ class Figure:
         """A synthetic scan: ``(points, 3)`` samples, uniform over the surface's area (trimesh,
         ``seed``), plus Gaussian noise of standard deviation ``noise`` × the bounding-box
         diagonal (same ``seed``), in figure units."""
+        import trimesh  # (imported here: the package's import does not need it)
+
         mesh = trimesh.Trimesh(self.vertices, self.faces, process=False)
         pts, _ = trimesh.sample.sample_surface(mesh, int(points), seed=seed)
         rng = np.random.default_rng(seed)
