@@ -1,5 +1,7 @@
 """One test per bad-input case: each raises jaxskel.InputError naming the problem."""
 
+import os
+
 import numpy as np
 import pytest
 import trimesh
@@ -166,3 +168,23 @@ def test_unique_values_matches_numpy():
     x = np.random.default_rng(1).integers(0, 50, (300, 3))
     np.testing.assert_array_equal(unique_values(x), np.unique(x))
     assert unique_values(np.zeros(0, np.int64)).shape == (0,)
+
+
+def test_plain_off_files_and_arrays_are_read_without_importing_trimesh(tmp_path):
+    import subprocess
+    import sys
+
+    f = jaxskel.shapes.cylinder()
+    path = tmp_path / "c.off"
+    lines = ["OFF", f"{len(f.vertices)} {len(f.faces)} 0"]
+    lines += [" ".join(repr(float(c)) for c in v) for v in f.vertices]
+    lines += ["3 " + " ".join(str(int(i)) for i in t) for t in f.faces]
+    path.write_text("\n".join(lines) + "\n")
+    code = ("import sys, numpy as np, jaxskel\n"
+            f"g = jaxskel.load({str(path)!r})\n"
+            "h = jaxskel.load((np.asarray(g.vertices), np.asarray(g.faces)))\n"
+            "assert g.n == h.n > 0\n"
+            "print('trimesh' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "JAXSKEL_CACHE": "0"})
+    assert out.stdout.strip() == "False", out.stderr

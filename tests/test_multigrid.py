@@ -339,7 +339,7 @@ def test_dense_inverse_matches_numpy():
 
 @pytest.mark.parametrize("variant", [dict(), dict(degree=3), dict(gamma=1, alpha=1.0),
                                      dict(low=mg.CHEBYSHEV_LOW), dict(low=0.3, gamma=1, alpha=1.0)])
-def test_stationary_cycles_are_spd_and_converge(variant):
+def test_repeated_cycles_are_spd_and_converge(variant):
     cs = case("torus")
     w, c = _operator(cs, "hard")
     r = _rhs(cs.n, seed=3)
