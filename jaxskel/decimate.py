@@ -18,7 +18,7 @@ import warnings
 import numpy as np
 
 from .errors import ContractionWarning
-from .io import unique_values
+from .io import unique_rows, unique_values
 
 __all__ = ["decimate"]
 
@@ -48,9 +48,9 @@ def _drop_fins(v2: np.ndarray, f2: np.ndarray, mapping: np.ndarray):
     the retries before went up to 15k vertices). Input vertices that had collapsed into a
     dropped vertex go to the nearest vertex that stays.
     """
-    key = np.sort(f2, axis=1)
-    _, inverse, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    single = count[inverse.reshape(-1)] == 1
+    _, inverse, count = unique_rows(np.sort(f2, axis=1), return_inverse=True,
+                                    return_counts=True)
+    single = count[inverse] == 1
     if single.all():
         return v2, f2, mapping
     f2 = f2[single]

@@ -41,7 +41,9 @@ class _Mesh(NamedTuple):
     faces: np.ndarray
 
 
-def _from_trimesh(obj, where: str) -> tuple[np.ndarray, np.ndarray]:
+def _mesh_arrays(obj, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and faces of a mesh read from a file: a :class:`_Mesh` or a trimesh object
+    (a scene's meshes concatenated)."""
     if _is_a(obj, "Scene"):
         tm = _trimesh()
         geoms = [g for g in obj.dump() if isinstance(g, tm.Trimesh)]
@@ -202,7 +204,7 @@ def read(source, name: str = "jaxskel.load"):
             if _is_a(obj, "Scene"):
                 obj = _trimesh().PointCloud(np.concatenate([g.vertices for g in obj.dump()]))
             return ("points", *read_points(obj, where))
-        return ("mesh", *validate(*_from_trimesh(obj, where), where))
+        return ("mesh", *validate(*_mesh_arrays(obj, where), where))
     return ("mesh", *read_mesh(source, name))
 
 
@@ -359,9 +361,9 @@ def read_mesh(source, name: str = "jaxskel.load") -> tuple[np.ndarray, np.ndarra
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         obj = _load_file(path, f"{name}({str(path)!r})")
-        vertices, faces = _from_trimesh(obj, f"{name}({str(path)!r})")
+        vertices, faces = _mesh_arrays(obj, f"{name}({str(path)!r})")
     elif _is_a(source, "Trimesh", "Scene", "PointCloud"):
-        vertices, faces = _from_trimesh(source, name)
+        vertices, faces = _mesh_arrays(source, name)
     elif isinstance(source, (tuple, list)) and len(source) == 2 or (
             hasattr(source, "vertices") and hasattr(source, "faces")):
         # (vertices, faces), or any object carrying both (a jaxskel.shapes.Figure, ...).

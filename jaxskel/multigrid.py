@@ -562,26 +562,36 @@ def level_matvec(levels: Levels, lvl: int, x: jax.Array) -> jax.Array:
     return levels.diag[lvl][:, None] * x - off
 
 
+def _chebyshev_steps(degree: int, lo, hi):
+    """The three-term Chebyshev recurrence on ``[lo, hi]`` (Saad, *Iterative Methods*,
+    Alg. 12.1): ``θ``, the first step's divisor, and ``(old_k, new_k)`` of the ``degree − 1``
+    later steps ``dx ← old_k·dx + new_k·B(res)``. ``lo``, ``hi`` may be traced."""
+    theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
+    sigma = theta / delta
+    rho = 1.0 / sigma
+    steps = []
+    for _ in range(degree - 1):
+        rho_new = 1.0 / (2.0 * sigma - rho)
+        steps.append((rho_new * rho, 2.0 * rho_new / delta))
+        rho = rho_new
+    return theta, steps
+
+
 def _chebyshev(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float,
                residual: bool = True):
-    """Jacobi–Chebyshev smoothing from zero (Saad, *Iterative Methods*, Alg. 12.1) on
+    """Jacobi–Chebyshev smoothing from zero (:func:`_chebyshev_steps` with ``B = D⁻¹``) on
     ``[λ/ratio, λ]``: returns ``x = q(D⁻¹A) D⁻¹ r`` and, if ``residual``, ``r − A x`` (else
     None; it costs one more product)."""
     hi = levels.lam[lvl]
-    lo = hi / ratio
-    theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
-    sigma = theta / delta
+    theta, steps = _chebyshev_steps(degree, hi / ratio, hi)
     inv = levels.inv_diag[lvl][:, None]
     dx = inv * r / theta
     x = dx
     res = r
-    rho = 1.0 / sigma
-    for _ in range(degree - 1):
+    for old, new in steps:
         res = res - level_matvec(levels, lvl, dx)
-        rho_new = 1.0 / (2.0 * sigma - rho)
-        dx = rho_new * rho * dx + (2.0 * rho_new / delta) * inv * res
+        dx = old * dx + new * inv * res
         x = x + dx
-        rho = rho_new
     return x, (res - level_matvec(levels, lvl, dx) if residual else None)
 
 
@@ -716,21 +726,14 @@ def apply_inverse(levels: Levels, r: jax.Array, cycles: int = 1, *, low: float |
 
 def _iteration_weights(cycles: int, low: float | None, hi) -> tuple[jax.Array, jax.Array]:
     """The coefficients ``old_k``, ``new_k`` (cycles,) of :func:`apply_inverse`'s steps:
-    0 and 1 for stationary cycles, the three-term Chebyshev recurrence on ``[low, hi]``
-    otherwise."""
+    0 and 1 for stationary cycles, :func:`_chebyshev_steps` on ``[low, hi]`` otherwise."""
     if low is None:
         return jnp.zeros(cycles), jnp.ones(cycles)
     if not 0.0 < low < hi:
         raise ValueError(f"multigrid.apply_inverse: low must lie in (0, {hi}), got {low}.")
-    theta, delta = 0.5 * (hi + low), 0.5 * (hi - low)
-    sigma = theta / delta
-    old, new, rho = [0.0], [1.0 / theta], 1.0 / sigma
-    for _ in range(cycles - 1):
-        rho_next = 1.0 / (2.0 * sigma - rho)
-        old.append(rho_next * rho)
-        new.append(2.0 * rho_next / delta)
-        rho = rho_next
-    return jnp.asarray(old), jnp.asarray(new)
+    theta, steps = _chebyshev_steps(cycles, low, hi)
+    return (jnp.asarray([0.0] + [old for old, _ in steps]),
+            jnp.asarray([1.0 / theta] + [new for _, new in steps]))
 
 
 def solve(levels: Levels, matvec, b: jax.Array, x0: jax.Array | None = None, *,
