@@ -4,7 +4,8 @@ side by side on the same meshes, in one run.
 Meshes: every closed manifold mesh of ``../shared/data`` (up to ``--max-vertices``) and the
 generated figures of :mod:`jaxskel.shapes`, whose limb counts and genus are known. Figures, per
 REFERENCE.md: cycle rank against genus, leaves against limbs, inside fraction, median
-centredness asymmetry, every vertex mapped, no NaN.
+centredness asymmetry, every vertex mapped, no NaN; and the folds of the chains
+(:func:`jaxskel.quality.fold_count`), which the centredness does not see.
 
     python benchmarks/skeleton_quality.py [--no-skeletor] [--max-vertices 15000] [--json out.json]
 """
@@ -119,7 +120,7 @@ def main(argv=None) -> int:
           f"python {platform.python_version()}", flush=True)
     rows = []
     header = ("| mesh | V | genus | limbs | peer | time s | cycle rank | leaves | inside | "
-              "centredness | mapped |")
+              "centredness | folds | mapped |")
     print(header)
     print("|---" * (header.count("|") - 1) + "|")
     for label, v, f, genus, limbs in cases:
@@ -131,14 +132,14 @@ def main(argv=None) -> int:
             if not res:
                 rows.append({"mesh": label, "peer": name, "skipped": res.reason})
                 print(f"| {label} | {len(v)} | {genus} | {limbs if limbs is not None else ''} | "
-                      f"{name} | – | skipped: {res.reason[:40]} | | | | |", flush=True)
+                      f"{name} | – | skipped: {res.reason[:40]} | | | | | |", flush=True)
                 continue
             row = {"mesh": label, "peer": name, "vertices": len(v), "genus": genus,
                    "limbs": limbs, **score(v, f, res)}
             rows.append(row)
             print(f"| {label} | {len(v)} | {genus} | {limbs if limbs is not None else ''} | "
                   f"{name} | {row['seconds']:.2f} | {row['cycle_rank']} | {row['leaves']} | "
-                  f"{row['inside']:.3f} | {row['median_centredness']:.3f} | "
+                  f"{row['inside']:.3f} | {row['median_centredness']:.3f} | {row['folds']} | "
                   f"{row['mapped']:.3f} |", flush=True)
 
     print("\n## Summary")
@@ -153,9 +154,12 @@ def main(argv=None) -> int:
         leaves = sum(r["leaves"] == r["limbs"] for r in figs)
         cent = np.median([r["median_centredness"] for r in rs])
         secs = np.sum([r["seconds"] for r in rs])
+        unfolded = sum(r["folds"] == 0 for r in rs)
+        folds = sum(r["folds"] for r in rs)
         print(f"- {name}: {len(rs)} meshes; cycle rank = genus on {topo}/{len(closed)}; "
               f"inside ≥ 0.995 on {inside}/{len(rs)}; leaves = limbs on {leaves}/{len(figs)} "
-              f"figures; median of median centredness {cent:.3f}; all mapped "
+              f"figures; median of median centredness {cent:.3f}; no folds on "
+              f"{unfolded}/{len(rs)} ({folds} in all); all mapped "
               f"{all(r['mapped'] == 1.0 for r in rs)}; finite {all(r['finite'] for r in rs)}; "
               f"total {secs:.1f} s")
     # Head to head on the meshes every peer ran.

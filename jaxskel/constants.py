@@ -100,6 +100,10 @@ ROUTE_NEIGHBOURS = 16
 #: Iterations of the ray-based cross-section centring (curve.centre_in_sections); each moves a
 #: node at most half its radius, and two or three reach the centre of a round section.
 SECTION_ITERATIONS = 6
+#: A node is centred only where no junction lies within this multiple of its section's mean
+#: half-width (a limb's nodes inside the body it joins see the body's section; centring them
+#: there folds the limb's chain).
+SECTION_JUNCTION = 1.5
 #: A limb's tip is centred across the chain behind it only where that chain is straight: its last
 #: two chords within arccos(0.98) = 11 degrees of each other (the capsule's: 0.9994 and 0.9999;
 #: the bumps of libigl's bumpy, whose tips bend: 0.82-0.93).

@@ -919,7 +919,12 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
     takes the tangent of the chain behind it (a leaf's own chord to its neighbour, where the
     chain is too short). Junctions and nodes
     closer to a junction than their radius do not move: there the cross-section is not a
-    tube's.
+    tube's. Nor, at each iteration, do nodes closer to a junction than ``SECTION_JUNCTION``
+    (1.5) times their section's mean half-width: a limb's last nodes inside the body it joins,
+    whose perpendicular plane cuts the body, not the limb (their radius is the limb's, from
+    their vertices, and the section's half-width 1.3-2.8 times it on the demo quadruped).
+    Centred in the body's section they moved towards its middle, up to 0.6 body radii, and
+    folded the limb's chain back on itself (legs 1.4-1.9 times their chord long).
 
     This is the centring that the SDF term of the seed (§3.3, eq. 7) and the medial velocity of
     mean-curvature-flow skeletons perform during the flow; here it is done once on the
@@ -988,16 +993,17 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
             if len(chain) >= 3 and deg[chain[1]] == 2:
                 prev_[pos[chain[0]]] = chain[2]  # the leaf's chord two nodes back
     junctions = np.flatnonzero(deg >= 3)
+    gap = np.full(len(mid), np.inf)
     if len(junctions):
         gap, _ = cKDTree(skel.nodes[junctions]).query(skel.nodes[mid])
         far = gap > skel.radii[mid]
-        mid, prev_, next_ = mid[far], prev_[far], next_[far]
+        mid, prev_, next_, gap = mid[far], prev_[far], next_[far], gap[far]
     moved = np.zeros(len(nodes), bool)
     angle = np.pi * np.arange(n_pairs) / n_pairs
 
     def cast(x, dirs):
-        """Hit distances (m, 2, n_pairs) of the ray pairs ±dirs from x, their asymmetry (m,)
-        (inf where a ray misses) and the least-squares centring shift (m, 3)."""
+        """The asymmetry (m,) of the ray pairs ±dirs from x (inf where a ray misses), the
+        least-squares centring shift (m, 3) and the section's mean half-width (m,)."""
         both = np.concatenate([dirs, -dirs], axis=1).reshape(-1, 3)
         origin = np.repeat(x, 2 * n_pairs, axis=0)
         d = tree.first_hit(origin, both, np.full(len(origin), np.inf))[0]
@@ -1007,7 +1013,7 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
         ratio = np.abs(dd[:, 0] - dd[:, 1]) / (dd[:, 0] + dd[:, 1])
         asym = np.where(hit, ratio.mean(axis=1), np.inf)
         shift = (2.0 / n_pairs) * np.einsum("mk,mkd->md", 0.5 * (dd[:, 0] - dd[:, 1]), dirs)
-        return asym, np.where(hit[:, None], shift, 0.0)
+        return asym, np.where(hit[:, None], shift, 0.0), 0.5 * (dd[:, 0] + dd[:, 1]).mean(axis=1)
 
     step = np.ones(len(mid))
     for _ in range(iterations):
@@ -1018,15 +1024,16 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
         t = t / np.where(tn > 0, tn, 1.0)[:, None]
         u, w = perpendicular_basis(t, axes)
         dirs = np.cos(angle)[None, :, None] * u[:, None] + np.sin(angle)[None, :, None] * w[:, None]
-        asym, shift = cast(nodes[mid], dirs)
+        asym, shift, width = cast(nodes[mid], dirs)
         cap = 0.5 * skel.radii[mid]
         size = np.linalg.norm(shift, axis=1)
         shift *= (step * np.minimum(1.0, cap / np.maximum(size, 1e-300)))[:, None]
         target = nodes[mid] + shift
         # Keep a move only where it makes the section more symmetric (a non-convex section can
         # send the fit the wrong way) and stays inside; otherwise try half the step next time.
-        after, _ = cast(target, dirs)
-        accept = (tn > 0) & np.isfinite(asym) & (after < asym) & tree.inside(target)
+        after = cast(target, dirs)[0]
+        accept = (tn > 0) & np.isfinite(asym) & (after < asym) & tree.inside(target) & \
+            (gap > C.SECTION_JUNCTION * width)
         nodes[mid[accept]] = target[accept]
         moved[mid[accept]] = True
         step = np.where(accept, step, 0.5 * step)

@@ -32,6 +32,7 @@ __all__ = [
     "centredness",
     "cycle_rank",
     "euler_genus",
+    "fold_count",
     "genus",
     "inside",
     "inside_fraction",
@@ -206,6 +207,45 @@ def junction_count(n_nodes: int, edges) -> int:
     """
     e = _simple_edges(int(n_nodes), edges, "junction_count")
     return int(np.count_nonzero(_degrees(int(n_nodes), e) >= 3))
+
+
+def fold_count(nodes, edges) -> int:
+    """Number of folds: nodes of degree 2 where the chain turns back, by more than a right angle.
+
+    At a node ``x`` with neighbours ``a`` and ``b`` the chain ``a → x → b`` folds when the
+    angle between ``a − x`` and ``b − x`` is acute. A curve skeleton's chains bend with their
+    limbs but do not zigzag; a fold is a node pulled off its chain (typically into the section
+    of a neighbouring part, where a limb joins a body). The centredness, which measures each
+    edge against its own perpendicular section, does not see folds.
+
+    Parameters
+    ----------
+    nodes : (K, 3) float
+        Skeleton node positions.
+    edges : (E, 2) int
+        Skeleton edges (duplicates and self-loops are ignored).
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> fold_count([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1], [1, 2]])
+    0
+    >>> fold_count([[0, 0, 0], [1, 0, 0], [0.2, 0.5, 0]], [[0, 1], [1, 2]])
+    1
+    """
+    x = _points("nodes", "fold_count", nodes)
+    e = _simple_edges(len(x), edges, "fold_count")
+    mid = np.flatnonzero(_degrees(len(x), e) == 2)
+    if len(mid) == 0:
+        return 0
+    half = np.concatenate([e, e[:, ::-1]])
+    half = half[np.argsort(half[:, 0], kind="stable")]
+    first = np.searchsorted(half[:, 0], mid)
+    a, b = half[first, 1], half[first + 1, 1]
+    return int(np.count_nonzero(np.einsum("kd,kd->k", x[a] - x[mid], x[b] - x[mid]) > 0.0))
 
 
 # --- mesh topology ---------------------------------------------------------------------------
@@ -886,8 +926,8 @@ def summarize(vertices, faces, nodes, edges, spacing: float | None = None) -> di
     -------
     dict
         ``n_nodes``, ``n_edges`` (simple graph), ``cycle_rank``, ``leaves``, ``junctions``,
-        ``inside`` (fraction), ``median_centredness``, and ``genus`` when the mesh is closed
-        (see :func:`is_closed_manifold`), else ``None``.
+        ``folds`` (:func:`fold_count`), ``inside`` (fraction), ``median_centredness``, and
+        ``genus`` when the mesh is closed (see :func:`is_closed_manifold`), else ``None``.
 
     Examples
     --------
@@ -910,6 +950,7 @@ def summarize(vertices, faces, nodes, edges, spacing: float | None = None) -> di
         "cycle_rank": cycle_rank(len(x), simple),
         "leaves": leaf_count(len(x), simple),
         "junctions": junction_count(len(x), simple),
+        "folds": fold_count(x, simple),
         "inside": float(np.mean(is_in)),
         "median_centredness": float(np.median(values[valid])) if np.any(valid) else 1.0,
         "genus": euler_genus(f) if closed else None,

@@ -53,6 +53,26 @@ def test_cylinder_cap_leaves_stay_on_the_axis(resolution):
     assert len(s.leaves) == 2 and lateral.max() < 0.35 * f.axis_radii[0][0]
 
 
+def test_the_quadrupeds_legs_run_straight_into_its_body():
+    # A leg's last nodes inside the torso see the torso's section across the leg: centred in
+    # it, they moved towards the torso's middle and folded the legs (8 folds; the leg segments
+    # 1.42-1.87 times their chord, median 1.53). Measured since: 2 folds, median 1.12.
+    f = figure("quadruped")
+    s = skeleton_of("quadruped")
+    assert len(s.leaves) == f.limbs and s.cycle_rank == 0
+    assert quality.fold_count(s.nodes, s.edges) <= 3
+    leaf = np.zeros(len(s.nodes), bool)
+    leaf[s.leaves] = True
+    detours = []
+    for seg in s.segments:
+        p = s.nodes[seg]
+        # The legs: segments with a leaf at the bottom (the tail and head end higher up).
+        if (leaf[seg[0]] or leaf[seg[-1]]) and p[:, 1].min() < -0.6:
+            detours.append(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
+                           / np.linalg.norm(p[-1] - p[0]))
+    assert len(detours) == 4 and np.median(detours) < 1.25
+
+
 def test_every_input_vertex_is_mapped_and_nothing_is_nan():
     f = figure("y_shape", 30)
     s = skeleton_of("y_shape", 30)

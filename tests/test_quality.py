@@ -56,6 +56,25 @@ def test_leaves_and_junctions():
     assert quality.leaf_count(2, [[0, 1], [1, 0]]) == 2
 
 
+def test_fold_count_counts_chains_that_turn_back():
+    line = np.c_[np.arange(5.0), np.zeros(5), np.zeros(5)]
+    chain = np.c_[np.arange(4), np.arange(1, 5)]
+    assert quality.fold_count(line, chain) == 0
+    # A right angle is a bend, not a fold; a sharper turn is one.
+    bend = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0]], float)
+    assert quality.fold_count(bend, [[0, 1], [1, 2]]) == 0
+    assert quality.fold_count(bend + [[0, 0, 0], [0, 0, 0], [-0.1, 0, 0]], [[0, 1], [1, 2]]) == 1
+    # A zigzag folds at each inner node; a circle of 48 nodes at none.
+    zig = np.c_[np.arange(6.0) * 0.2, np.tile([0.0, 1.0], 3), np.zeros(6)]
+    assert quality.fold_count(zig, np.c_[np.arange(5), np.arange(1, 6)]) == 4
+    assert quality.fold_count(*_circle()) == 0
+    # Junctions and leaves are not chains' inner nodes; duplicate edges do not make one.
+    star = np.array([[0, 0, 0], [1, 0, 0], [0.9, 0.1, 0], [0.9, -0.1, 0]], float)
+    assert quality.fold_count(star, [[0, 1], [1, 2], [1, 3], [0, 1]]) == 0
+    with pytest.raises(InputError):
+        quality.fold_count(line, [[0, 9]])
+
+
 def test_graph_rejects_bad_indices():
     with pytest.raises(InputError):
         quality.cycle_rank(2, [[0, 2]])
