@@ -63,6 +63,10 @@ TINY = 1e-30
 WL_CAP_FACTOR = 2048.0
 WH_CAP = 1e4
 
+#: A decimated graph's vertex follows a pose in the frame of three input vertices chosen among
+#: this many nearest (MeshGraph.posed).
+POSE_FRAME_NEIGHBOURS = 8
+
 # --- skeleton construction (skeleton.py) ---------------------------------------------------------
 #: A leaf branch shorter than this multiple of the radius at the junction it hangs from is a bump,
 #: not a limb, and is pruned.

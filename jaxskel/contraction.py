@@ -877,6 +877,20 @@ def contract_batch(graph, positions=None, params: ContractionParams | None = Non
         if not scans or not all(isinstance(g, MeshGraph) for g in scans):
             raise InputError("contract_batch: expected a MeshGraph with poses, or a non-empty "
                              "list of MeshGraphs (jaxskel.load each scan).")
+    return contract_scans(scans, p, shared=shared, sdf=sdf, pad=pad, devices=devices,
+                          chunk=chunk)
+
+
+def contract_scans(scans, params: ContractionParams, *, shared: bool, sdf=None,
+                   pad: bool = True, devices="auto", chunk="auto"):
+    """:func:`contract_batch` of prepared graphs: with ``shared``, poses of one graph (the
+    same connectivity and vertex count; the first one's neighbourhoods and hierarchy serve
+    all), each with its own positions, centre and scale (a pose of :meth:`MeshGraph.posed`,
+    or a pose's canonical twin). Returns what :func:`contract_batch` does, each scan in the
+    units of its own graph."""
+    from .errors import InputError
+
+    p = params
     if sdf is not None and len(sdf) != len(scans):
         raise InputError(f"contract_batch: sdf has {len(sdf)} entries for {len(scans)} scans.")
     k = batch_inputs(scans, p, sdf=sdf, pad=pad, shared=shared)
@@ -906,10 +920,10 @@ def contract_batch(graph, positions=None, params: ContractionParams | None = Non
     xs, it, reason, hist = jax.tree_util.tree_map(lambda a: a[: len(scans)], out)
     xs = _unturn(xs, k.axes)
     if shared:
-        xs = xs[:, : graph.n]
-        scale = jnp.asarray(graph.scale)
+        xs = xs[:, : scans[0].n]
+        scales = jnp.asarray(np.array([g.scale for g in scans]))[:, None, None]
         centers = jnp.asarray(np.stack([g.center for g in scans]))[:, None]
-        return ContractionResult(xs * scale + centers, it, reason, hist, xs)
+        return ContractionResult(xs * scales + centers, it, reason, hist, xs)
     out = []
     for b, g in enumerate(scans):
         xb = xs[b, : g.n]

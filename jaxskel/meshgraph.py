@@ -115,6 +115,36 @@ class MeshGraph:
         return principal_axes(self.positions)
 
     @cached_property
+    def _pose_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each graph vertex in a frame of three input vertices: ``anchor`` (n, 3) their indices
+        a, b, c (a the nearest; b, c the pair of the next nearest that spans the widest
+        triangle with it) and ``coords`` (n, 3) the vertex's coordinates along ``b − a``,
+        ``c − a`` and ``m = (b − a) × (c − a) / √|(b − a) × (c − a)|``, whose length scales
+        with the model as the edges do (see :func:`_from_frames`). A graph vertex on an input
+        vertex has coordinates 0 there."""
+        pts = self.input_vertices
+        k = min(C.POSE_FRAME_NEIGHBOURS, len(pts))
+        _, near = cKDTree(pts).query(self.vertices, k=k)
+        near = near.reshape(self.n, k)
+        a = near[:, 0]
+        if k < 3:
+            return np.stack([a, a, a], axis=1), np.zeros((self.n, 3))
+        i, j = np.triu_indices(k - 1, 1)
+        base = pts[a][:, None]
+        cross = np.cross(pts[near[:, 1 + i]] - base, pts[near[:, 1 + j]] - base)
+        pick = np.argmax(np.linalg.norm(cross, axis=2), axis=1)
+        anchor = np.stack([a, near[np.arange(self.n), 1 + i[pick]],
+                           near[np.arange(self.n), 1 + j[pick]]], axis=1)
+        basis = _frames(pts, anchor)
+        # Collinear neighbours (no triangle) leave the frame singular: the vertex then follows
+        # its nearest input vertex alone.
+        ok = np.abs(np.linalg.det(basis)) > 1e-12 * np.maximum(
+            np.linalg.norm(basis, axis=(1, 2)) ** 3, C.TINY)
+        coords = np.zeros((self.n, 3))
+        coords[ok] = np.linalg.solve(basis[ok], (self.vertices - pts[a])[ok][..., None])[..., 0]
+        return anchor, coords
+
+    @cached_property
     def _tree(self):
         from .bvh import FaceTree
 
@@ -159,9 +189,12 @@ class MeshGraph:
         Returns
         -------
         MeshGraph
-            Same neighbourhoods and faces; each graph vertex moves with its input vertex (a
-            decimated graph's vertex with the input vertex nearest to it in this pose). The
-            pose keeps this graph's scale, centred on its own mean.
+            Same neighbourhoods and faces; each graph vertex moves with its input vertex. A
+            decimated graph's vertex, which lies between input vertices, keeps its coordinates
+            in the frame of three input vertices near it (:attr:`_pose_frames`), so that a
+            rigid motion or a change of units of the pose moves the graph with it exactly,
+            to rounding, and an articulated pose turns it with its part. The pose keeps this
+            graph's scale, centred on its own mean.
         """
         pose = np.asarray(input_vertices, dtype=np.float64)
         if self.report.get("cloud"):
@@ -172,8 +205,8 @@ class MeshGraph:
                              f"shape {self.input_vertices.shape}; got {pose.shape}.")
         if not np.isfinite(pose).all():
             raise InputError("MeshGraph.posed: the pose contains NaN or inf.")
-        _, rep = cKDTree(self.input_vertices).query(self.vertices)
-        moved = self.vertices + (pose[rep] - self.input_vertices[rep])
+        anchor, coords = self._pose_frames
+        moved = _from_frames(pose, anchor, coords)
         center = moved.mean(axis=0)
         return replace(self, positions=(moved - center) / self.scale, center=center,
                        input_vertices=pose)
@@ -251,6 +284,22 @@ class Frame(NamedTuple):
     def back(self, y: np.ndarray) -> np.ndarray:
         """(..., 3) coordinates of this frame in the input's."""
         return (np.asarray(y) @ self.axes.T) * self.scale + self.center
+
+
+def _frames(points: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) frames whose columns are ``b − a``, ``c − a`` and ``(b − a) × (c − a)``
+    divided by the square root of its length, for the anchor rows ``(a, b, c)``."""
+    a, b, c = (points[anchor[:, t]] for t in range(3))
+    e1, e2 = b - a, c - a
+    n = np.cross(e1, e2)
+    n = n / np.sqrt(np.maximum(np.linalg.norm(n, axis=1), C.TINY))[:, None]
+    return np.stack([e1, e2, n], axis=2)
+
+
+def _from_frames(points: np.ndarray, anchor: np.ndarray, coords: np.ndarray) -> np.ndarray:
+    """Positions (n, 3) at ``coords`` in the frames of ``points``' anchors: exact to rounding
+    under rigid motions and uniform scaling of ``points``."""
+    return points[anchor[:, 0]] + np.einsum("nij,nj->ni", _frames(points, anchor), coords)
 
 
 def canonical(graph: MeshGraph) -> tuple[MeshGraph, Frame]:

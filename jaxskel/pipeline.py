@@ -496,7 +496,9 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
     manifold) share one graph: its neighbourhoods, multigrid hierarchy and, when decimated,
     its decimation (each pose moves the graph through :meth:`MeshGraph.posed`). Any other
     scans (point clouds, meshes with different connectivity) are loaded one by one and padded
-    to a common size. Connectivity surgery then runs per scan on the host.
+    to a common size. Connectivity surgery then runs per scan on the host. As in
+    :func:`skeletonize`, every scan runs on its canonical twin, so a scan moved or rescaled
+    gives the same skeleton, moved or rescaled, node for node.
 
     Parameters
     ----------
@@ -514,7 +516,7 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         One per scan, in order; ``vertex_node`` covers each scan's input vertices, and
         ``diagnostics["batch"]`` says how the batch was formed.
     """
-    from .contraction import batch_devices, contract_batch
+    from .contraction import batch_devices, contract_scans
     from .errors import InputError
     from .io import read
 
@@ -543,21 +545,24 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         # Each from what was read of it (a cloud file's own normals come with it).
         scans = [it if isinstance(it, MeshGraph) else from_read(it, **load_kw) for it in items]
         kind = "scans"
+    # As in skeletonize, each scan runs in its model's own frame, on its canonical twin (a
+    # pose's twin keeps the shared connectivity), so that a moved or rescaled scan gives the
+    # same skeleton, moved or rescaled, whatever the other scans of the batch.
+    scans, frames = zip(*(canonical(g) for g in scans), strict=True)
     timings["load"] = time.perf_counter() - t0
     say(f"batch of {len(scans)} {kind}" + (" sharing one graph" if kind == "poses" else ""))
     for g in scans[:1] if kind == "poses" else scans:
         _describe(g, say)
-    sdfs = [_shape_diameter(g, p, say, timings) for g in scans] if p.uses_sdf else None
+    sdfs = [_shape_diameter(g, p, say, timings, f.scale)
+            for g, f in zip(scans, frames, strict=True)] if p.uses_sdf else None
 
     devs = batch_devices(devices, len(scans))
     n_devices = 1 if devs is None else len(devs)
     t = time.perf_counter()
+    results = contract_scans(scans, p, shared=kind == "poses", sdf=sdfs, devices=devs)
     if kind == "poses":
-        batch = contract_batch(graph, np.stack([m[1] for m in meshes]), p, sdf=sdfs,
-                               devices=devs)
-        results = [jax.tree_util.tree_map(lambda a, b=b: a[b], batch) for b in range(len(scans))]
-    else:
-        results = contract_batch(scans, params=p, sdf=sdfs, devices=devs)
+        results = [jax.tree_util.tree_map(lambda a, b=b: a[b], results)
+                   for b in range(len(scans))]
     jax.block_until_ready([r.normalised for r in results])
     timings["contract"] = time.perf_counter() - t
     say(f"batch contracted in {timings['contract']:.2f} s on {n_devices} device(s)")
@@ -568,7 +573,7 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
         # surgery.
         share = (timings["load"] + timings["contract"]) / len(scans)
         skel = _finish(g, r, None if sdfs is None else sdfs[b], p, segments, reliable, say,
-                       own, time.perf_counter() - share)
+                       own, time.perf_counter() - share).in_frame(frames[b])
         out.append(skel.with_(diagnostics={**skel.diagnostics, "batch": {
             "kind": kind, "size": len(scans), "index": b, "devices": n_devices,
             "contract_seconds": timings["contract"]}}))

@@ -13,6 +13,8 @@ from scipy.spatial.transform import Rotation
 import jaxskel
 from jaxskel import InputError, shapes
 
+from .conftest import data_file
+
 
 @pytest.fixture(scope="module")
 def y_poses():
@@ -174,6 +176,37 @@ def test_skeletonize_batch_of_poses_follows_each_pose(y_poses):
     np.testing.assert_allclose(skels[0].nodes @ rot.T + [2.0, -1.0, 0.5], skels[1].nodes,
                                atol=1e-8 * g.diagonal)
     np.testing.assert_array_equal(skels[0].vertex_node, skels[1].vertex_node)
+
+
+def test_a_decimated_graph_follows_a_rigid_motion_of_its_pose_exactly():
+    # A decimated vertex lies between input vertices. Moved with its nearest input vertex's
+    # displacement alone, a turned pose bent the graph (vertices up to 1e-2 of the diagonal
+    # off); in the frame of three input vertices it turns with them.
+    f = shapes.quadruped()
+    g = jaxskel.load((f.vertices, f.faces), max_vertices=2000)
+    assert g.n < len(f.vertices)
+    q = Rotation.from_euler("zyx", [2.1, -0.4, 0.9]).as_matrix()
+    gp = g.posed(f.vertices @ q.T * 3.0 + [10.0, -3.0, 7.0])
+    np.testing.assert_allclose(gp.vertices, g.vertices @ q.T * 3.0 + [10.0, -3.0, 7.0],
+                               atol=1e-12 * 3.0 * g.diagonal)
+    np.testing.assert_array_equal(gp.faces, g.faces)
+    assert gp.scale == g.scale
+
+
+def test_a_turned_pose_in_a_batch_gives_the_same_skeleton():
+    # Teddy (decimated, 10k vertices: the rounding-sensitive mesh of the single-scan test) and
+    # two turned copies as poses of one batch: 41 nodes each; before each pose ran on its own
+    # canonical twin and followed its pose rigidly, 41, 42 and 36.
+    m = trimesh.load(data_file("meshes/tendocat/teddy.off"), process=False)
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    turns = [Rotation.random(random_state=s).as_matrix() for s in (2, 3)]
+    shift = np.array([3.0, -1.0, 2.0])
+    skels = jaxskel.skeletonize_batch([(v, f)] + [(v @ q.T + shift, f) for q in turns])
+    diag = np.linalg.norm(np.ptp(v, axis=0))
+    for q, s in zip(turns, skels[1:], strict=True):
+        np.testing.assert_array_equal(s.vertex_node, skels[0].vertex_node)
+        np.testing.assert_array_equal(s.edges, skels[0].edges)
+        np.testing.assert_allclose((s.nodes - shift) @ q, skels[0].nodes, atol=1e-9 * diag)
 
 
 def test_skeletonize_batch_equals_a_loop_over_the_shared_graphs_poses(y_poses):
