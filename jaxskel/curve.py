@@ -542,7 +542,14 @@ def densify(skel: Skeleton, points: np.ndarray, relative: float = 1.0) -> Skelet
     radii = [skel.radii]
     k = len(skel.nodes)
     for a, b in skel.edges.tolist():
-        r = max(min(skel.radii[a], skel.radii[b]), 1e-12)
+        # A node without vertices (radius 0, none of its neighbours has any either) does not
+        # set the spacing: with it, the edge was cut into the cap's 64 pieces, a pile of nodes
+        # that the section centring then moved apart one by one.
+        ends = [r for r in (skel.radii[a], skel.radii[b]) if r > 0]
+        if not ends:
+            edges.append((a, b))
+            continue
+        r = min(ends)
         length = float(np.linalg.norm(skel.nodes[b] - skel.nodes[a]))
         parts = int(min(np.ceil(length / (relative * r)), 64))
         if parts <= 1:

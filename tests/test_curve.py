@@ -156,6 +156,21 @@ def test_densify_and_segment_skeleton_on_a_bent_tube():
     assert len(seg.vertex_node) == len(pts) and seg.vertex_node.max() < 3
 
 
+def test_densify_spaces_an_edge_by_the_end_that_has_a_radius():
+    # Nodes 2 and 3 have no vertices; node 2 takes node 1's radius, node 3 (no neighbour with
+    # vertices) keeps 0. The edge 2-3 was cut by that 0 into the cap's 64 pieces (69 nodes in
+    # all; on shapes.tree a pile of 63 nodes at one tip that the centring spread into 22
+    # folds); by node 2's radius it is cut in three, like the edge before it.
+    axis = np.c_[np.arange(4.0), np.zeros(4), np.zeros(4)]
+    pts = _tube_points(axis[:2], per=20)
+    vn = np.where(pts[:, 0] < 0.5, 0, 1)
+    skel = Skeleton.from_graph(axis, np.array([[0, 1], [1, 2], [2, 3]]), vn, pts)
+    assert skel.radii[3] == 0 and skel.radii[2] > 0
+    dense = densify(skel, pts, relative=1.0)
+    steps = np.linalg.norm(np.diff(dense.nodes[dense.segments[0]], axis=0), axis=1)
+    assert len(dense.nodes) == 11 and steps.min() >= 0.25 and dense.cycle_rank == 0
+
+
 def _bent_tube():
     """A closed L-shaped tube (two capsules of radius 0.25 meeting at a right angle)."""
     from jaxskel import shapes
