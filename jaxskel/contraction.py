@@ -881,7 +881,7 @@ def contract_batch(graph, positions=None, params: ContractionParams | None = Non
                           chunk=chunk)
 
 
-def contract_scans(scans, params: ContractionParams, *, shared: bool, sdf=None,
+def contract_scans(scans, p: ContractionParams, *, shared: bool, sdf=None,
                    pad: bool = True, devices="auto", chunk="auto"):
     """:func:`contract_batch` of prepared graphs: with ``shared``, poses of one graph (the
     same connectivity and vertex count; the first one's neighbourhoods and hierarchy serve
@@ -890,7 +890,6 @@ def contract_scans(scans, params: ContractionParams, *, shared: bool, sdf=None,
     units of its own graph."""
     from .errors import InputError
 
-    p = params
     if sdf is not None and len(sdf) != len(scans):
         raise InputError(f"contract_batch: sdf has {len(sdf)} entries for {len(scans)} scans.")
     k = batch_inputs(scans, p, sdf=sdf, pad=pad, shared=shared)
