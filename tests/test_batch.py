@@ -195,8 +195,8 @@ def test_a_decimated_graph_follows_a_rigid_motion_of_its_pose_exactly():
 
 def test_a_turned_pose_in_a_batch_gives_the_same_skeleton():
     # Teddy (decimated, 10k vertices: the rounding-sensitive mesh of the single-scan test) and
-    # two turned copies as poses of one batch: 41 nodes each; before each pose ran on its own
-    # canonical twin and followed its pose rigidly, 41, 42 and 36.
+    # two turned copies as poses of one batch: 41 nodes each. Before the poses had their own
+    # canonical twins, and before the decimated graph turned with each pose, 41, 42 and 36.
     m = trimesh.load(data_file("meshes/tendocat/teddy.off"), process=False)
     v, f = np.asarray(m.vertices), np.asarray(m.faces)
     turns = [Rotation.random(random_state=s).as_matrix() for s in (2, 3)]
