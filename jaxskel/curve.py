@@ -930,8 +930,9 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
     (1.5) times their section's mean half-width: a limb's last nodes inside the body it joins,
     whose perpendicular plane cuts the body, not the limb (their radius is the limb's, from
     their vertices, and the section's half-width 1.3-2.8 times it on the demo quadruped).
-    Centred in the body's section they moved towards its middle, up to 0.6 body radii, and
-    folded the limb's chain back on itself (legs 1.4-1.9 times their chord long).
+    Centred in the body's section they moved towards its middle, by up to 1.4 times the
+    section's half-width, and folded the limb's chain back on itself (legs 1.4-1.9 times their
+    chord long).
 
     This is the centring that the SDF term of the seed (§3.3, eq. 7) and the medial velocity of
     mean-curvature-flow skeletons perform during the flow; here it is done once on the
