@@ -198,10 +198,11 @@ def read(source, name: str = "jaxskel.load"):
         path = Path(source)
         where = f"{name}({str(path)!r})"
         obj = _load_file(path, where)
+        scene = _is_a(obj, "Scene")
         if _is_a(obj, "PointCloud") or (
-                _is_a(obj, "Scene") and obj.geometry
+                scene and obj.geometry
                 and all(_is_a(g, "PointCloud") for g in obj.geometry.values())):
-            if _is_a(obj, "Scene"):
+            if scene:
                 obj = _trimesh().PointCloud(np.concatenate([g.vertices for g in obj.dump()]))
             return ("points", *read_points(obj, where))
         return ("mesh", *validate(*_mesh_arrays(obj, where), where))
