@@ -242,9 +242,10 @@ class ContractionResult(NamedTuple):
         return REASONS[int(self.reason)]
 
 
-def _volume(x, faces, face_mask):
+def _volume(x, faces):
+    # (Padding faces are (0, 0, 0): a · (a × a) = 0.)
     a, b, c = x[faces[:, 0]], x[faces[:, 1]], x[faces[:, 2]]
-    return jnp.sum(jnp.where(face_mask, jnp.sum(a * jnp.cross(b, c), axis=1), 0.0)) / 6.0
+    return jnp.sum(a * jnp.cross(b, c)) / 6.0
 
 
 def _bbox_diag(x, mask):
@@ -347,7 +348,7 @@ class _State(NamedTuple):
     prev_ratio: jax.Array  # () area ratio of the last iteration done
 
 
-def _start(x0, nb: lap.Neighbourhoods, faces, face_mask, p: ContractionParams):
+def _start(x0, nb: lap.Neighbourhoods, p: ContractionParams):
     """One scan's constants and initial state."""
     vmask = nb.vertex_mask
     area0 = lap.one_ring_areas(x0, nb)
@@ -356,7 +357,7 @@ def _start(x0, nb: lap.Neighbourhoods, faces, face_mask, p: ContractionParams):
     # Mean face area (each face is in three one-rings).
     h2 = total0 / (3.0 * n_real) * 1.5
     wl_init = p.wl0 / jnp.maximum(h2, C.TINY)
-    frame = _Frame(area0, total0, wl_init, jnp.abs(_volume(x0, faces, face_mask)),
+    frame = _Frame(area0, total0, wl_init, jnp.abs(_volume(x0, nb.faces)),
                    _bbox_diag(x0, vmask))
     state = _State(x0, jnp.where(vmask, wl_init, 0.0), jnp.full_like(area0, 1.0) * p.wh0,
                    jnp.bool_(False), jnp.int32(0), jnp.int32(0), jnp.asarray(1.0, x0.dtype))
@@ -368,8 +369,8 @@ def _centring_weights(s: _State, f: _Frame, nb: lap.Neighbourhoods, p: Contracti
     return jnp.where(nb.vertex_mask, p.wc * p.wh0, 0.0) * (s.wl / f.wl_init)
 
 
-def _advance(s: _State, f: _Frame, x_new, info: SolveInfo, nb: lap.Neighbourhoods, faces,
-             face_mask, closed, p: ContractionParams, sdf_scale=None):
+def _advance(s: _State, f: _Frame, x_new, info: SolveInfo, nb: lap.Neighbourhoods, closed,
+             p: ContractionParams, sdf_scale=None):
     """After a solve: the stopping tests and the weight updates of one scan.
 
     Returns the next state and this iteration's ``History`` row. A scan that had already
@@ -379,7 +380,7 @@ def _advance(s: _State, f: _Frame, x_new, info: SolveInfo, nb: lap.Neighbourhood
     done = s.done
     area = lap.one_ring_areas(x_new, nb)
     ratio = jnp.sum(area) / f.total0
-    vratio = jnp.where(closed, jnp.abs(_volume(x_new, faces, face_mask)) / f.vol0, 1.0)
+    vratio = jnp.where(closed, jnp.abs(_volume(x_new, nb.faces)) / f.vol0, 1.0)
     finite = jnp.all(jnp.isfinite(x_new))
     grew = _bbox_diag(jnp.where(finite, x_new, s.x), vmask) > 1.05 * f.diag0
     unstable = ~finite | grew
@@ -411,7 +412,7 @@ def _advance(s: _State, f: _Frame, x_new, info: SolveInfo, nb: lap.Neighbourhood
     return _State(x_next, wl_next, wh_next, done | stop_now, reason, it, prev), row
 
 
-def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: ContractionParams,
+def _contract(x0, nb: lap.Neighbourhoods, closed, p: ContractionParams,
               hierarchy=None, centres=None, sdf_scale=None, scans_own_graph: bool = False,
               chunk: int | None = None):
     """The contraction of a batch of scans; with ``chunk``, the batch (a multiple of it) runs
@@ -419,11 +420,11 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
     :func:`_contract_vmapped`."""
     b = x0.shape[0]
     if chunk is None or chunk >= b:
-        return _contract_vmapped(x0, nb, faces, face_mask, closed, p, hierarchy, centres,
-                                 sdf_scale, scans_own_graph)
+        return _contract_vmapped(x0, nb, closed, p, hierarchy, centres, sdf_scale,
+                                 scans_own_graph)
     if b % chunk:
         raise ValueError(f"contraction: a batch of {b} does not split into chunks of {chunk}.")
-    graph = (nb, faces, face_mask, closed)
+    graph = (nb, closed)
     per_scan = (x0, centres, sdf_scale) + (graph if scans_own_graph else ())
 
     def one(args):
@@ -436,13 +437,13 @@ def _contract(x0, nb: lap.Neighbourhoods, faces, face_mask, closed, p: Contracti
     return jax.tree_util.tree_map(lambda a: a.reshape((b,) + a.shape[2:]), out)
 
 
-def _contract_vmapped(x0, nb: lap.Neighbourhoods, faces, face_mask, closed,
-                      p: ContractionParams, hierarchy=None, centres=None, sdf_scale=None,
+def _contract_vmapped(x0, nb: lap.Neighbourhoods, closed, p: ContractionParams,
+                      hierarchy=None, centres=None, sdf_scale=None,
                       scans_own_graph: bool = False):
     """The contraction of a batch of scans, compiled as one computation.
 
     ``x0`` (B, n, 3), ``centres`` (B, n, 3) and ``sdf_scale`` (B, n) carry one row per scan;
-    ``nb``, ``faces``, ``face_mask``, ``closed`` and ``hierarchy`` are shared by the scans (poses
+    ``nb``, ``closed`` and ``hierarchy`` are shared by the scans (poses
     of one mesh) or, with ``scans_own_graph``, stacked with a leading B axis as well (padded
     point clouds). One scan is a batch of one.
 
@@ -453,9 +454,9 @@ def _contract_vmapped(x0, nb: lap.Neighbourhoods, faces, face_mask, closed,
     and masked (its state is kept).
     """
     g = 0 if scans_own_graph else None
-    shared = (g, g, g, g)
+    shared = (g, g)
     vmap = jax.vmap if x0.shape[0] > 1 or scans_own_graph else _as_batch_of_one
-    frame, state = vmap(_start, in_axes=(0, g, g, g, None))(x0, nb, faces, face_mask, p)
+    frame, state = vmap(_start, in_axes=(0, g, None))(x0, nb, p)
 
     def solve_one(s, f, nb, hierarchy, centres):
         wc = None if centres is None else _centring_weights(s, f, nb, p)
@@ -468,7 +469,7 @@ def _contract_vmapped(x0, nb: lap.Neighbourhoods, faces, face_mask, closed,
             jnp.all(s.done), lambda: skipped,
             lambda: vmap(solve_one, in_axes=(0, 0, g, g, 0))(s, frame, nb, hierarchy, centres))
         return vmap(_advance, in_axes=(0, 0, 0, 0) + shared + (None, 0))(
-            s, frame, x_new, info, nb, faces, face_mask, closed, p, sdf_scale)
+            s, frame, x_new, info, nb, closed, p, sdf_scale)
 
     s, hist = jax.lax.scan(body, state, None, length=p.max_iterations)
     reason = jnp.where(s.reason == 0, 3, s.reason)
@@ -541,7 +542,7 @@ def _as_kernel_dtype(tree, p: ContractionParams):
 def _kernel_arrays(graphs, p: ContractionParams, pad: bool):
     """Host: what the kernel takes for ``graphs`` besides the positions.
 
-    One graph gives its padded neighbourhoods, multigrid hierarchy (or None), faces, face mask
+    One graph gives its padded neighbourhoods (with its faces), multigrid hierarchy (or None)
     and closedness; several graphs (scans with their own neighbourhoods) give the same arrays
     padded to common sizes and stacked with a leading axis, and no hierarchy (their levels
     differ: each scan's CG is then preconditioned by inner Jacobi-CG). Also returns the padded
@@ -557,13 +558,9 @@ def _kernel_arrays(graphs, p: ContractionParams, pad: bool):
     f_pad = size_bucket(nf) if pad else nf
     arrays = []
     for graph in graphs:
-        nb = lap.from_graph(graph, n_pad, r_pad, o_pad)
-        faces = np.zeros((f_pad, 3), np.int32)
-        faces[: len(graph.faces)] = graph.faces
-        face_mask = np.zeros(f_pad, bool)
-        face_mask[: len(graph.faces)] = True
+        nb = lap.from_graph(graph, n_pad, r_pad, o_pad, f_pad)
         closed = bool(graph.report.get("closed", False))
-        arrays.append((nb, faces, face_mask, np.bool_(closed)))
+        arrays.append((nb, np.bool_(closed)))
     pre = p.preconditioner
     if pre == "auto":
         pre = "multigrid" if n >= MULTIGRID_MIN_VERTICES and len(graphs) == 1 else "jacobi"
@@ -571,13 +568,13 @@ def _kernel_arrays(graphs, p: ContractionParams, pad: bool):
         if pre == "multigrid":
             raise ValueError("contract_batch: scans with their own neighbourhoods have no shared "
                              "multigrid hierarchy; use preconditioner 'auto' or 'jacobi'.")
-        nb, faces, face_mask, closed = jax.tree_util.tree_map(lambda *a: np.stack(a), *arrays)
-        return nb, None, faces, face_mask, closed, n_pad
-    nb, faces, face_mask, closed = arrays[0]
+        nb, closed = jax.tree_util.tree_map(lambda *a: np.stack(a), *arrays)
+        return nb, None, closed, n_pad
+    nb, closed = arrays[0]
     hierarchy = (mg.build_hierarchy(np.asarray(nb.ring), np.asarray(nb.ring_mask),
                                     bucket=size_bucket if pad else None)
                  if pre == "multigrid" else None)
-    return nb, hierarchy, faces, face_mask, closed, n_pad
+    return nb, hierarchy, closed, n_pad
 
 
 def medial_targets(graph, sdf) -> np.ndarray:
@@ -673,10 +670,10 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
     """
     p = ContractionParams() if params is None else params
     n = graph.n
-    nb, hierarchy, faces, face_mask, closed, n_pad = _kernel_inputs([graph], p, pad)
+    nb, hierarchy, closed, n_pad = _kernel_inputs([graph], p, pad)
     x, c_pad, s_pad, axes = _scan_inputs(graph, p, n_pad, positions, centres, sdf)
     fn = _contract_jit if jit else _contract
-    args = (x[None], nb, faces, face_mask, closed, p, hierarchy,
+    args = (x[None], nb, closed, p, hierarchy,
             None if c_pad is None else c_pad[None], None if s_pad is None else s_pad[None])
     if not jit:
         with jax.disable_jit():
@@ -717,16 +714,14 @@ def contract(graph, params: ContractionParams | None = None, *, positions=None, 
 
 class KernelInputs(NamedTuple):
     """The arrays the compiled contraction of a batch takes (a pytree; see
-    :func:`batch_inputs`): start positions ``x`` (B, n_pad, 3), neighbourhoods, faces, face
-    mask and closedness (shared, or stacked with a leading B axis), multigrid hierarchy or
+    :func:`batch_inputs`): start positions ``x`` (B, n_pad, 3), neighbourhoods and
+    closedness (shared, or stacked with a leading B axis), multigrid hierarchy or
     None, centring targets (B, n_pad, 3) or None, SDF scale (B, n_pad) or None, and each
     scan's principal axes (B, 3, 3). Positions and targets are in the kernel's frame (see
     :func:`_scan_inputs`)."""
 
     x: jax.Array
     nb: lap.Neighbourhoods
-    faces: jax.Array
-    face_mask: jax.Array
     closed: jax.Array
     hierarchy: object
     centres: jax.Array | None
@@ -739,13 +734,13 @@ def batch_inputs(scans, params: ContractionParams, *, sdf=None, pad: bool = True
     """Host: the kernel's inputs for a batch of graphs. With ``shared``, the scans are poses
     of one graph (the first one's neighbourhoods serve all); otherwise each keeps its own,
     padded to common sizes."""
-    nb, hierarchy, faces, face_mask, closed, n_pad = _kernel_inputs(
+    nb, hierarchy, closed, n_pad = _kernel_inputs(
         scans[:1] if shared else scans, params, pad)
     per_scan = [_scan_inputs(g, params, n_pad, sdf=None if sdf is None else sdf[b])
                 for b, g in enumerate(scans)]
     x, c, s, axes = (None if parts[0] is None else jnp.stack(parts)
                      for parts in zip(*per_scan, strict=True))
-    return KernelInputs(x, nb, faces, face_mask, closed, hierarchy, c, s, axes)
+    return KernelInputs(x, nb, closed, hierarchy, c, s, axes)
 
 
 def contract_inputs(k: KernelInputs, params: ContractionParams, *, shared: bool = False):
@@ -753,9 +748,8 @@ def contract_inputs(k: KernelInputs, params: ContractionParams, *, shared: bool 
     the inputs as arguments rather than constants). Returns the positions in each graph's
     normalised frame (B, n_pad, 3), iterations (B,), reasons (B,) and History rows
     (B, max_iterations)."""
-    xs, it, reason, hist = _contract(k.x, k.nb, k.faces, k.face_mask, k.closed, params,
-                                     k.hierarchy, k.centres, k.sdf_scale,
-                                     scans_own_graph=not shared)
+    xs, it, reason, hist = _contract(k.x, k.nb, k.closed, params, k.hierarchy, k.centres,
+                                     k.sdf_scale, scans_own_graph=not shared)
     return _unturn(xs, k.axes), it, reason, hist
 
 
@@ -799,7 +793,7 @@ def _sharded_contract(devices: tuple, scans_own_graph: bool, chunk: int | None):
     graph = scans if scans_own_graph else shared
     fn = functools.partial(_contract, scans_own_graph=scans_own_graph, chunk=chunk)
     return jax.jit(jax.shard_map(
-        fn, mesh=mesh, in_specs=(scans, graph, graph, graph, graph, shared, shared, scans, scans),
+        fn, mesh=mesh, in_specs=(scans, graph, graph, shared, shared, scans, scans),
         out_specs=scans, check_vma=False))
 
 
@@ -893,7 +887,7 @@ def contract_scans(scans, p: ContractionParams, *, shared: bool, sdf=None,
     if sdf is not None and len(sdf) != len(scans):
         raise InputError(f"contract_batch: sdf has {len(sdf)} entries for {len(scans)} scans.")
     k = batch_inputs(scans, p, sdf=sdf, pad=pad, shared=shared)
-    args = [k.x, k.nb, k.faces, k.face_mask, k.closed, p, k.hierarchy, k.centres, k.sdf_scale]
+    args = [k.x, k.nb, k.closed, p, k.hierarchy, k.centres, k.sdf_scale]
     devs = batch_devices(devices, len(scans))
     if isinstance(chunk, str) and chunk == "auto":
         # Measured on a 2-core CPU, 8 crane poses of 10k vertices: one vmap 0.71x the
@@ -905,7 +899,7 @@ def contract_scans(scans, p: ContractionParams, *, shared: bool, sdf=None,
                          f"{chunk!r}.")
     # Pad the batch to a whole number of chunks on every device.
     extra = -len(scans) % ((1 if devs is None else len(devs)) * (chunk or 1))
-    batched = (0, 7, 8) if shared else (0, 1, 2, 3, 4, 7, 8)
+    batched = (0, 5, 6) if shared else (0, 1, 2, 5, 6)
 
     def grow(a):
         return jnp.concatenate([a, jnp.repeat(a[-1:], extra, axis=0)])

@@ -21,25 +21,55 @@ from . import constants as C
 class Neighbourhoods(NamedTuple):
     """Fixed arrays the kernels read (a pytree of arrays; build with :func:`from_graph`).
 
-    ring : (n, R) int32, ring_mask : (n, R) bool, opposite : (n, R, P) int32,
-    opposite_mask : (n, R, P) bool, ring_bias : (n, R) float, vertex_mask : (n,) bool
-    (False on rows added to pad ``n`` to a size bucket).
+    ring : (n, R) int32, ring_mask : (n, R) bool, faces : (T, 3) int32 (the triangles whose
+    angles give the weights), corner : (n, R, P) int32, ring_bias : (n, R) float,
+    vertex_mask : (n,) bool (False on rows added to pad ``n`` to a size bucket).
+
+    ``corner[i, k, p] = 3t + c`` names the corner of triangle ``t`` that lies opposite slot
+    ``(i, k)``'s edge (the ``p``-th such triangle): the corner at ``faces[t, (c + 2) % 3]``,
+    facing the edge from ``faces[t, c]`` to ``faces[t, (c + 1) % 3]``. Unused entries hold
+    ``3T``.
     """
 
     ring: jax.Array
     ring_mask: jax.Array
-    opposite: jax.Array
-    opposite_mask: jax.Array
+    faces: jax.Array
+    corner: jax.Array
     ring_bias: jax.Array
     vertex_mask: jax.Array
 
 
-def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None,
-               p_pad: int | None = None) -> Neighbourhoods:
-    """Host: the kernel arrays of a :class:`~jaxskel.meshgraph.MeshGraph`, padded to
-    ``n_pad`` rows, ``r_pad`` slots and ``p_pad`` opposite vertices per slot.
+def slot_corners(graph) -> np.ndarray:
+    """Host: (n, R, P) int64, the face corner (``3t + c`` into ``graph.faces``) behind each
+    entry of ``graph.opposite``; ``3F`` where ``graph.opposite_mask`` is False."""
+    faces = np.asarray(graph.faces, np.int64).reshape(-1, 3)
+    n = graph.n
+    a, b, o = (faces[:, list(c)].ravel() for c in ((0, 1, 2), (1, 2, 0), (2, 0, 1)))
+    pair = np.minimum(a, b) * n + np.maximum(a, b)
+    edges = np.unique(pair)
+    key = np.searchsorted(edges, pair) * n + o
+    order = np.argsort(key, kind="stable")
+    i, k, p = np.nonzero(graph.opposite_mask)
+    j = graph.ring[i, k].astype(np.int64)
+    want = (np.searchsorted(edges, np.minimum(i, j) * n + np.maximum(i, j)) * n
+            + graph.opposite[i, k, p])
+    found = order[np.minimum(np.searchsorted(key[order], want), len(order) - 1)] if len(
+        order) else np.zeros(0, np.int64)
+    if not np.array_equal(key[found], want):
+        raise ValueError("laplacian.slot_corners: the graph's opposite vertices are not "
+                         "corners of its faces.")
+    corner = np.full(graph.opposite.shape, 3 * len(faces), np.int64)
+    corner[i, k, p] = found
+    return corner
 
-    Padding rows (``n ≤ i < n_pad``) and slots are masked out and point at their own row.
+
+def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None,
+               p_pad: int | None = None, f_pad: int | None = None) -> Neighbourhoods:
+    """Host: the kernel arrays of a :class:`~jaxskel.meshgraph.MeshGraph`, padded to
+    ``n_pad`` rows, ``r_pad`` slots, ``p_pad`` opposite corners per slot and ``f_pad`` faces.
+
+    Padding rows (``n ≤ i < n_pad``) and slots are masked out and point at their own row;
+    padding faces are the degenerate ``(0, 0, 0)``, which no slot names.
     The arrays are numpy's: the kernel's call moves them to the device (a copy, where a
     ``jnp.asarray`` in a fresh process compiles one small program per array).
     """
@@ -47,21 +77,22 @@ def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None,
     n_pad = n if n_pad is None else n_pad
     r_pad = R if r_pad is None else r_pad
     P = graph.opposite.shape[2] if p_pad is None else p_pad
+    nf = len(graph.faces)
+    f_pad = nf if f_pad is None else f_pad
     ring = np.repeat(np.arange(n_pad, dtype=np.int32)[:, None], r_pad, axis=1)
     ring[:n, :R] = graph.ring
     ring_mask = np.zeros((n_pad, r_pad), bool)
     ring_mask[:n, :R] = graph.ring_mask
-    opposite = np.broadcast_to(np.arange(n_pad, dtype=np.int32)[:, None, None],
-                               (n_pad, r_pad, P)).copy()
-    p0 = graph.opposite.shape[2]
-    opposite[:n, :R, :p0] = graph.opposite
-    opposite_mask = np.zeros((n_pad, r_pad, P), bool)
-    opposite_mask[:n, :R, :p0] = graph.opposite_mask
+    faces = np.zeros((f_pad, 3), np.int32)
+    faces[:nf] = graph.faces
+    c = slot_corners(graph)
+    corner = np.full((n_pad, r_pad, P), 3 * f_pad, np.int32)
+    corner[:n, :R, : c.shape[2]] = np.where(c < 3 * nf, c, 3 * f_pad)
     bias = np.zeros((n_pad, r_pad))
     bias[:n, :R] = graph.ring_bias
     vmask = np.zeros(n_pad, bool)
     vmask[:n] = True
-    return Neighbourhoods(ring, ring_mask, opposite, opposite_mask, bias, vmask)
+    return Neighbourhoods(ring, ring_mask, faces, corner, bias, vmask)
 
 
 def _safe_norm(v: jax.Array, axis: int = -1) -> jax.Array:
@@ -77,12 +108,18 @@ def _floor(dtype) -> float:
     return max(C.TINY, float(jnp.finfo(dtype).tiny) ** (1 / 3))
 
 
-def _triangles(x: jax.Array, nb: Neighbourhoods):
-    """Edge vectors of every slot triangle (i, j, o): ``(o→i, o→j)``, each (n, R, P, 3)."""
-    xi = x[:, None, None, :]
-    xj = x[nb.ring][:, :, None, :]
-    xo = x[nb.opposite]
-    return xi - xo, xj - xo
+def _corners(x: jax.Array, nb: Neighbourhoods):
+    """Edge vectors at every face corner, ``(o→a, o→b)`` for the corner at ``o`` facing the
+    edge from ``a`` to ``b`` (the order of :attr:`Neighbourhoods.corner`), each (T, 3, 3)."""
+    p = x[nb.faces]
+    o = p[:, (2, 0, 1)]
+    return p - o, p[:, (1, 2, 0)] - o
+
+
+def _per_slot(values: jax.Array, nb: Neighbourhoods) -> jax.Array:
+    """Per-corner ``values`` (T, 3) read at each slot's corners: (n, R, P), 0 on unused ones."""
+    flat = jnp.concatenate([values.reshape(-1), jnp.zeros((1,), values.dtype)])
+    return flat[nb.corner]
 
 
 def cotangent_weights(x: jax.Array, nb: Neighbourhoods) -> jax.Array:
@@ -103,25 +140,27 @@ def cotangent_weights(x: jax.Array, nb: Neighbourhoods) -> jax.Array:
     -----
     Departs from the seed: instead of collapsing zero-area faces to a point, cotangents are
     computed as ``a·b / max(‖a×b‖, ε‖a‖‖b‖)`` and clipped to ``±COT_MAX``. A collapsing face then
-    ties its edge with a large but finite weight, and gradients stay finite.
+    ties its edge with a large but finite weight, and gradients stay finite. Each corner's
+    cotangent is computed once per face and read by the slots that name it: computed per slot
+    (each face twice over, and every padded slot of the widest row), it took 16-20 ms at 10k
+    vertices against 3-4 ms.
     """
-    a, b = _triangles(x, nb)
+    a, b = _corners(x, nb)
     dot = jnp.sum(a * b, axis=-1)
     cross = _safe_norm(jnp.cross(a, b))
     scale = _safe_norm(a) * _safe_norm(b)
     denom = jnp.maximum(cross, scale / C.COT_MAX) + _floor(x.dtype)
     cot = jnp.clip(dot / denom, -C.COT_MAX, C.COT_MAX)
-    cot = jnp.where(nb.opposite_mask, cot, 0.0)
-    w = jnp.clip(jnp.sum(cot, axis=-1), C.W_MIN, C.W_MAX) + nb.ring_bias
+    w = jnp.clip(jnp.sum(_per_slot(cot, nb), axis=-1), C.W_MIN, C.W_MAX) + nb.ring_bias
     return jnp.where(nb.ring_mask, w, 0.0)
 
 
 def one_ring_areas(x: jax.Array, nb: Neighbourhoods) -> jax.Array:
     """(n,) area of the triangles around each vertex (each counted once)."""
-    a, b = _triangles(x, nb)
-    area = 0.5 * _safe_norm(jnp.cross(a, b))
-    # Each triangle (i, j, o) is seen from two slots of row i: (j, o) and (o, j).
-    return 0.5 * jnp.sum(jnp.where(nb.opposite_mask, area, 0.0), axis=(1, 2))
+    p = x[nb.faces]
+    area = 0.5 * _safe_norm(jnp.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    # Each triangle (i, j, o) is seen from two slots of row i: (i→j, o) and (i→o, j).
+    return 0.5 * jnp.sum(_per_slot(jnp.repeat(area[:, None], 3, axis=1), nb), axis=(1, 2))
 
 
 def gather_sum(table: jax.Array, index: jax.Array, x: jax.Array,

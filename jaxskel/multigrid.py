@@ -71,6 +71,15 @@ MATCH_SWEEPS = 16
 ROUNDS_PER_LEVEL = 2
 #: Matching priorities are compared in bins of 2^(1/STRENGTH_BINS) (a quarter octave).
 STRENGTH_BINS = 4
+#: :func:`build_hierarchy` coarsens until at most this many nodes remain; the coarsest level is
+#: solved by a dense inverse, set up once per solve. Two levels above a dense solve of up to 640
+#: nodes cost less than three above one of 256: each W-cycle visits the level below the finest
+#: twice and the next four times, and at a few hundred nodes a sparse level costs its kernels'
+#: overhead rather than its work (a product on 512 nodes took a sixth of one on 10240). On r88 and
+#: camel ×4 (decimated to 10k vertices), contraction alone, eight interleaved calls each:
+#: 0.80-0.94 s against 0.90-1.03 s and 1.51-1.97 s against 1.81-2.18 s, CG iterations 63 → 62
+#: and 150 → 147; the dense set-up grows from about 3 to 6 ms.
+COARSEST = 640
 #: Largest coarsest level :func:`build_hierarchy` accepts (its inverse is a dense matrix).
 COARSEST_MAX = 4096
 #: Width of each level's neighbour table: the entries of a node beyond its first TABLE_WIDTH go to
@@ -290,7 +299,8 @@ def _members(agg: np.ndarray, nc: int, rows: int, dummy: int, width=None) -> np.
     return out
 
 
-def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = 256, max_levels: int = 12,
+def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = COARSEST,
+                    max_levels: int = 12,
                     bucket=None) -> Hierarchy:
     """Host: coarsen the graph of a neighbourhood table into a fixed aggregation hierarchy.
 

@@ -256,10 +256,11 @@ def test_loops_the_solid_does_not_have_lose_their_redundant_chain():
 
 
 def test_a_clean_scan_loses_a_loop_too_small_for_a_hole():
-    # The surgery of this clean torus leaves two chains side by side between junctions 0.46
-    # apart (radii 0.25-0.29): a second loop, shorter than 2π times its radius.
+    # The surgery of this clean torus scan leaves a second loop, shorter than 2π times its
+    # radius. Which scans do depends on rounding: 5000 points of seed 2 did before the
+    # cotangents were computed per face corner, and none of seeds 0-7 at 5000 points does now.
     fig = next(f for f in shapes.figures() if f.name == "torus")
-    skel = jaxskel.skeletonize(fig.scan(5000, seed=2))
+    skel = jaxskel.skeletonize(fig.scan(3000, seed=1))
     assert skel.diagnostics["collapsed_loops"] >= 1
     assert skel.cycle_rank == fig.genus == 1 and len(skel.leaves) == 0
 

@@ -18,6 +18,8 @@ from jaxskel.errors import InputError
 from jaxskel.solve import spd_solve
 
 TOL = 1e-8
+#: Coarsest level of the test hierarchies: small enough for several levels on these meshes.
+COARSEST = 256
 _weights = jax.jit(lap.cotangent_weights)
 
 
@@ -30,7 +32,7 @@ class Case:
         self.n = size_bucket(g.n) if padded else g.n
         self.nb = lap.from_graph(g, self.n, max(8, g.ring.shape[1]) if padded else None)
         self.w = _weights(jnp.zeros((self.n, 3)).at[: g.n].set(g.positions), self.nb)
-        self.h = mg.build_hierarchy(self.nb.ring, self.nb.ring_mask,
+        self.h = mg.build_hierarchy(self.nb.ring, self.nb.ring_mask, coarsest=COARSEST,
                                     bucket=size_bucket if padded else None)
         self.mean_diag = float(jnp.mean(jnp.sum(self.w[: g.n], axis=1)))
 
@@ -119,7 +121,7 @@ def _entries(h: mg.Hierarchy, lvl: int):
 def test_hierarchy_is_consistent(name):
     h = case(name).h
     n_levels = len(h.agg)
-    assert n_levels >= (1 if name == "fan" else 2) and h.nbr[-1].shape[0] <= 256
+    assert n_levels >= (1 if name == "fan" else 2) and h.nbr[-1].shape[0] <= COARSEST
     live = np.ones(h.nbr[0].shape[0], bool)  # nodes that stand for input rows
     for lvl in range(n_levels + 1):
         # table and overflow list every edge once in each direction; padding edges are inert
