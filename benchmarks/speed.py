@@ -117,6 +117,19 @@ def measure(vertices, faces, params, repeat: int, cli: bool, cgal: bool, float64
     return row
 
 
+#: Starts the command line and reports its wall time and peak RSS (KB). The harness starts this
+#: small process, which starts the command line: a child's peak RSS counts what it shares with
+#: its parent until it execs (Linux keeps the larger of the two), and the harness holds jax and
+#: every kernel it ran, which made the column the harness's own size (600-700 MB).
+_LAUNCH = """
+import os, subprocess, sys, time
+t = time.perf_counter()
+proc = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL)
+_, status, usage = os.wait4(proc.pid, 0)
+print(time.perf_counter() - t, usage.ru_maxrss, status)
+"""
+
+
 def run_cli(vertices, faces, float64: bool = False) -> dict:
     """The command line in a fresh process: wall time and peak RSS (MB)."""
     with tempfile.TemporaryDirectory(prefix="jaxskel_speed_") as tmp:
@@ -127,14 +140,15 @@ def run_cli(vertices, faces, float64: bool = False) -> dict:
         # As an installed package runs: Python keeps jaxskel's bytecode (an environment that
         # sets PYTHONDONTWRITEBYTECODE would recompile its 14k lines on every start).
         env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-        t = time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
-        _, status, usage = os.wait4(proc.pid, 0)
-        wall = time.perf_counter() - t
-        err = proc.stderr.read().decode() if proc.stderr else ""
-    if status != 0:
-        return {"cli": float("nan"), "rss_mb": float("nan"), "error": err[-300:]}
-    return {"cli": wall, "rss_mb": usage.ru_maxrss / 1024.0}
+        done = subprocess.run([sys.executable, "-c", _LAUNCH, *cmd], capture_output=True,
+                              text=True, env=env)
+    try:
+        wall, rss_kb, status = done.stdout.split()
+    except ValueError:
+        return {"cli": float("nan"), "rss_mb": float("nan"), "error": done.stderr[-300:]}
+    if int(status) != 0:
+        return {"cli": float("nan"), "rss_mb": float("nan"), "error": done.stderr[-300:]}
+    return {"cli": float(wall), "rss_mb": int(rss_kb) / 1024.0}
 
 
 def main(argv=None) -> int:
