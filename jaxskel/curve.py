@@ -855,13 +855,20 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
         edges, n_cut = _cut_outside_loops(nodes, edges, tree, spacing, loops)
     k0 = len(nodes)
     split = 0
+    # Edges whose samples all lie inside: nodes never move in these rounds, so they stay so and
+    # only the halves of split edges are sampled again.
+    clear = np.zeros(len(edges), bool)
     for _ in range(rounds):
-        if len(edges) == 0:
+        todo = np.flatnonzero(~clear)
+        if len(todo) == 0:
             break
-        samples, edge_index, _ = sample_edges(nodes, edges, spacing)
+        samples, local, _ = sample_edges(nodes, edges[todo], spacing)
         bad = ~tree.inside(samples)
+        clear[todo] = True
+        clear[todo[local[bad]]] = False
         if not bad.any():
             break
+        edge_index = todo[local]
         # The middle outside sample of each edge that leaves the model.
         e_bad = edge_index[bad]
         first = np.searchsorted(e_bad, np.unique(e_bad))
@@ -875,6 +882,7 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
         keep[which] = False
         edges = np.concatenate([edges[keep], np.stack([edges[which, 0], ids], 1),
                                 np.stack([ids, edges[which, 1]], 1)])
+        clear = np.concatenate([clear[keep], np.zeros(2 * len(which), bool)])
         split += len(which)
     # Edges that still meet a face (a chord across a hole, or through a thin wall that the
     # samples stepped over) take the shortest clear path through the chord midpoints near them.
