@@ -140,7 +140,7 @@ class ContractionParams:
     area_ratio: float = _static(2e-3)
     sheet_area_ratio: float = _static(1.0)
     stall_ratio: float = _static(1.0)
-    cg_tol: float = _static(1e-6)
+    cg_tol: float = _static(1e-5)
     cg_max_iterations: int = _static(200)
     cg_inner_iterations: int = _static(24)
     preconditioner: str = _static("auto")

@@ -140,3 +140,18 @@ def test_gather_sum_matches_dense_product_and_chains(slots, materialise, rng):
     else:
         np.testing.assert_allclose(lap.gather_sum(table, index, x, False, about=about),
                                    dense @ x - table.sum(axis=1)[:, None] * about, atol=1e-12)
+
+
+def test_each_slot_names_the_face_corner_opposite_its_edge(sphere):
+    g, nb = sphere
+    faces, corner = np.asarray(nb.faces), np.asarray(nb.corner)
+    i, k, p = np.nonzero(g.opposite_mask)
+    t, c = np.divmod(corner[i, k, p], 3)
+    # The named corner sits at the slot's opposite vertex, and its face is the slot's triangle.
+    assert np.array_equal(faces[t, (c + 2) % 3], g.opposite[i, k, p])
+    tri = np.sort(np.stack([i, g.ring[i, k], g.opposite[i, k, p]], 1), axis=1)
+    assert np.array_equal(np.sort(faces[t], axis=1), tri)
+    # Unused entries name the zero past the last corner; a slot's two corners are distinct.
+    assert np.all(corner[~np.asarray(g.opposite_mask)] == 3 * len(faces))
+    both = g.opposite_mask.all(axis=2) & g.ring_mask
+    assert np.all(corner[both][:, 0] != corner[both][:, 1])
