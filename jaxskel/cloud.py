@@ -536,7 +536,7 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
     # Every triangle of D at an edge counts (a noisy scan's D has up to 7 at 1% of its edges):
     # keeping the first four in face order made the weights, and the skeleton, follow the
     # order of the points.
-    ring, ring_mask, opposite, opposite_mask, ring_bias = neighbourhoods(
+    ring, ring_mask, opposite, opposite_mask, ring_bias, corner = neighbourhoods(
         n, faces, extra.reshape(-1, 2), C.BRIDGE_WEIGHT, max_opposites=None)
 
     info = {
@@ -563,6 +563,7 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
         opposite=opposite,
         opposite_mask=opposite_mask,
         ring_bias=ring_bias,
+        corner=corner,
         center=center,
         scale=scale,
         input_vertices=x_in if input_points is None else np.asarray(input_points, np.float64),

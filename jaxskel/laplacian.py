@@ -39,30 +39,6 @@ class Neighbourhoods(NamedTuple):
     vertex_mask: jax.Array
 
 
-def slot_corners(graph) -> np.ndarray:
-    """Host: (n, R, P) int64, the face corner (``3t + c`` into ``graph.faces``) behind each
-    entry of ``graph.opposite``; ``3F`` where ``graph.opposite_mask`` is False."""
-    faces = np.asarray(graph.faces, np.int64).reshape(-1, 3)
-    n = graph.n
-    a, b, o = (faces[:, list(c)].ravel() for c in ((0, 1, 2), (1, 2, 0), (2, 0, 1)))
-    pair = np.minimum(a, b) * n + np.maximum(a, b)
-    edges = np.unique(pair)
-    key = np.searchsorted(edges, pair) * n + o
-    order = np.argsort(key, kind="stable")
-    i, k, p = np.nonzero(graph.opposite_mask)
-    j = graph.ring[i, k].astype(np.int64)
-    want = (np.searchsorted(edges, np.minimum(i, j) * n + np.maximum(i, j)) * n
-            + graph.opposite[i, k, p])
-    found = order[np.minimum(np.searchsorted(key[order], want), len(order) - 1)] if len(
-        order) else np.zeros(0, np.int64)
-    if not np.array_equal(key[found], want):
-        raise ValueError("laplacian.slot_corners: the graph's opposite vertices are not "
-                         "corners of its faces.")
-    corner = np.full(graph.opposite.shape, 3 * len(faces), np.int64)
-    corner[i, k, p] = found
-    return corner
-
-
 def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None,
                p_pad: int | None = None, f_pad: int | None = None) -> Neighbourhoods:
     """Host: the kernel arrays of a :class:`~jaxskel.meshgraph.MeshGraph`, padded to
@@ -85,7 +61,7 @@ def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None,
     ring_mask[:n, :R] = graph.ring_mask
     faces = np.zeros((f_pad, 3), np.int32)
     faces[:nf] = graph.faces
-    c = slot_corners(graph)
+    c = graph.corner
     corner = np.full((n_pad, r_pad, P), 3 * f_pad, np.int32)
     corner[:n, :R, : c.shape[2]] = np.where(c < 3 * nf, c, 3 * f_pad)
     bias = np.zeros((n_pad, r_pad))

@@ -49,6 +49,10 @@ class MeshGraph:
     opposite_mask : (n, R, P) bool
     ring_bias : (n, R) float64
         Constant weight added to each slot (non-zero on bridge edges only).
+    corner : (n, R, P) int64
+        The face corner behind each opposite vertex, ``3f + c`` for the corner of ``faces[f]``
+        at ``faces[f, (c + 2) % 3]``, facing its edge ``faces[f, c]``–``faces[f, (c + 1) % 3]``;
+        ``3F`` on padding (:attr:`jaxskel.laplacian.Neighbourhoods.corner`).
     center : (3,) float64
     scale : float
         ``input units = positions * scale + center``.
@@ -77,6 +81,7 @@ class MeshGraph:
     opposite: np.ndarray
     opposite_mask: np.ndarray
     ring_bias: np.ndarray
+    corner: np.ndarray
     center: np.ndarray
     scale: float
     input_vertices: np.ndarray
@@ -398,7 +403,7 @@ def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: flo
 
     Returns
     -------
-    ring, ring_mask, opposite, opposite_mask, ring_bias : see :class:`MeshGraph`.
+    ring, ring_mask, opposite, opposite_mask, ring_bias, corner : see :class:`MeshGraph`.
     """
     keys, inverse, opp = _undirected_edges(faces) if len(faces) else (
         np.zeros((0, 2), np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
@@ -414,6 +419,8 @@ def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: flo
     keep = rank < P
     edge_opp = np.full((ne + len(extra_edges), P), -1, dtype=np.int64)
     edge_opp[e_sorted[keep], rank[keep]] = opp[order][keep]
+    edge_corner = np.full(edge_opp.shape, 3 * len(faces), dtype=np.int64)
+    edge_corner[e_sorted[keep], rank[keep]] = order[keep]
     all_keys = np.concatenate([keys, extra_edges.reshape(-1, 2)]) if len(extra_edges) else keys
     edge_bias = np.zeros(len(all_keys))
     edge_bias[ne:] = bias
@@ -421,9 +428,10 @@ def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: flo
     src = np.concatenate([all_keys[:, 0], all_keys[:, 1]])
     dst = np.concatenate([all_keys[:, 1], all_keys[:, 0]])
     sopp = np.concatenate([edge_opp, edge_opp])
+    scorner = np.concatenate([edge_corner, edge_corner])
     sbias = np.concatenate([edge_bias, edge_bias])
     order = np.lexsort((dst, src))
-    src, dst, sopp, sbias = src[order], dst[order], sopp[order], sbias[order]
+    src, dst, sopp, sbias, scorner = (a[order] for a in (src, dst, sopp, sbias, scorner))
     rowstart = np.searchsorted(src, np.arange(n))
     slot = np.arange(len(src)) - rowstart[src]
     R = int(max(1, slot.max(initial=0) + 1))
@@ -440,7 +448,10 @@ def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: flo
     opposite[src, slot] = fill
     opposite_mask = np.zeros((n, R, P), bool)
     opposite_mask[src, slot] = has
-    return (ring.astype(np.int32), ring_mask, opposite.astype(np.int32), opposite_mask, ring_bias)
+    corner = np.full((n, R, P), 3 * len(faces), dtype=np.int64)
+    corner[src, slot] = scorner
+    return (ring.astype(np.int32), ring_mask, opposite.astype(np.int32), opposite_mask, ring_bias,
+            corner)
 
 
 def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
@@ -530,7 +541,7 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
         ncomp = int(connected_components(adj, directed=False)[0])
     report["bridges"] = len(bridges)
     report["components"] = ncomp
-    ring, ring_mask, opposite, opposite_mask, ring_bias = neighbourhoods(
+    ring, ring_mask, opposite, opposite_mask, ring_bias, corner = neighbourhoods(
         len(positions), faces_g, bridges, C.BRIDGE_WEIGHT
     )
     return MeshGraph(
@@ -541,6 +552,7 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
         opposite=opposite,
         opposite_mask=opposite_mask,
         ring_bias=ring_bias,
+        corner=corner,
         center=center,
         scale=scale,
         input_vertices=vertices,
