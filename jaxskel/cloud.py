@@ -536,7 +536,7 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
     # Every triangle of D at an edge counts (a noisy scan's D has up to 7 at 1% of its edges):
     # keeping the first four in face order made the weights, and the skeleton, follow the
     # order of the points.
-    ring, ring_mask, opposite, opposite_mask, ring_bias, corner = neighbourhoods(
+    ring, ring_mask, ring_bias, corner = neighbourhoods(
         n, faces, extra.reshape(-1, 2), C.BRIDGE_WEIGHT, max_opposites=None)
 
     info = {
@@ -560,8 +560,6 @@ def cloud_graph(points, normals=None, *, k: int | None = None, max_points: int |
         faces=faces.astype(np.int64),
         ring=ring,
         ring_mask=ring_mask,
-        opposite=opposite,
-        opposite_mask=opposite_mask,
         ring_bias=ring_bias,
         corner=corner,
         center=center,

@@ -552,7 +552,7 @@ def _kernel_arrays(graphs, p: ContractionParams, pad: bool):
     n_pad = size_bucket(n) if pad else n
     r = max(g.ring.shape[1] for g in graphs)
     r_pad = max(4, -(-r // 4) * 4) if pad else r
-    o = max(g.opposite.shape[2] for g in graphs)
+    o = max(g.corner.shape[2] for g in graphs)
     o_pad = (o if o <= 2 else -(-o // 4) * 4) if pad else o  # manifold meshes: 2; clouds: 4, 8
     nf = max(len(g.faces) for g in graphs)
     f_pad = size_bucket(nf) if pad else nf

@@ -52,7 +52,7 @@ def from_graph(graph, n_pad: int | None = None, r_pad: int | None = None,
     n, R = graph.ring.shape
     n_pad = n if n_pad is None else n_pad
     r_pad = R if r_pad is None else r_pad
-    P = graph.opposite.shape[2] if p_pad is None else p_pad
+    P = graph.corner.shape[2] if p_pad is None else p_pad
     nf = len(graph.faces)
     f_pad = nf if f_pad is None else f_pad
     ring = np.repeat(np.arange(n_pad, dtype=np.int32)[:, None], r_pad, axis=1)

@@ -44,15 +44,14 @@ class MeshGraph:
     ring : (n, R) int32
         Neighbour of each slot; padded slots point at the row's own vertex.
     ring_mask : (n, R) bool
-    opposite : (n, R, P) int32
-        Third vertices of the triangles on each slot's edge; padding points at the row's vertex.
-    opposite_mask : (n, R, P) bool
     ring_bias : (n, R) float64
         Constant weight added to each slot (non-zero on bridge edges only).
     corner : (n, R, P) int64
-        The face corner behind each opposite vertex, ``3f + c`` for the corner of ``faces[f]``
-        at ``faces[f, (c + 2) % 3]``, facing its edge ``faces[f, c]``–``faces[f, (c + 1) % 3]``;
-        ``3F`` on padding (:attr:`jaxskel.laplacian.Neighbourhoods.corner`).
+        The face corners facing each slot's edge, ``3f + c`` for the corner of ``faces[f]`` at
+        ``faces[f, (c + 2) % 3]``, which faces the edge ``faces[f, c]``–``faces[f, (c + 1) % 3]``;
+        ``3F`` on padding (:attr:`jaxskel.laplacian.Neighbourhoods.corner`). The third vertices
+        of the triangles on each slot's edge, :attr:`opposite` with :attr:`opposite_mask`,
+        are read from it.
     center : (3,) float64
     scale : float
         ``input units = positions * scale + center``.
@@ -78,8 +77,6 @@ class MeshGraph:
     faces: np.ndarray
     ring: np.ndarray
     ring_mask: np.ndarray
-    opposite: np.ndarray
-    opposite_mask: np.ndarray
     ring_bias: np.ndarray
     corner: np.ndarray
     center: np.ndarray
@@ -95,6 +92,21 @@ class MeshGraph:
     def n(self) -> int:
         """Number of graph vertices."""
         return len(self.positions)
+
+    @cached_property
+    def _opposites(self) -> tuple[np.ndarray, np.ndarray]:
+        return opposites(self.faces, self.corner)
+
+    @property
+    def opposite(self) -> np.ndarray:
+        """(n, R, P) int32 third vertex of each triangle on a slot's edge (of :attr:`corner`);
+        padding points at the row's own vertex."""
+        return self._opposites[0]
+
+    @property
+    def opposite_mask(self) -> np.ndarray:
+        """(n, R, P) bool, the real entries of :attr:`opposite`."""
+        return self._opposites[1]
 
     @property
     def vertices(self) -> np.ndarray:
@@ -403,10 +415,10 @@ def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: flo
 
     Returns
     -------
-    ring, ring_mask, opposite, opposite_mask, ring_bias, corner : see :class:`MeshGraph`.
+    ring, ring_mask, ring_bias, corner : see :class:`MeshGraph`.
     """
-    keys, inverse, opp = _undirected_edges(faces) if len(faces) else (
-        np.zeros((0, 2), np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64))
+    keys, inverse, _ = _undirected_edges(faces) if len(faces) else (
+        np.zeros((0, 2), np.int64), np.zeros(0, np.int64), None)
     ne = len(keys)
     # Opposites per undirected edge, ranked within the edge.
     order = np.argsort(inverse, kind="stable")
@@ -417,9 +429,7 @@ def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: flo
     P = max(2, int(count.max(initial=0)))
     P = P if max_opposites is None else min(P, max_opposites)
     keep = rank < P
-    edge_opp = np.full((ne + len(extra_edges), P), -1, dtype=np.int64)
-    edge_opp[e_sorted[keep], rank[keep]] = opp[order][keep]
-    edge_corner = np.full(edge_opp.shape, 3 * len(faces), dtype=np.int64)
+    edge_corner = np.full((ne + len(extra_edges), P), 3 * len(faces), dtype=np.int64)
     edge_corner[e_sorted[keep], rank[keep]] = order[keep]
     all_keys = np.concatenate([keys, extra_edges.reshape(-1, 2)]) if len(extra_edges) else keys
     edge_bias = np.zeros(len(all_keys))
@@ -427,11 +437,10 @@ def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: flo
     # Directed slots: each undirected edge gives i->j and j->i sharing the same opposites.
     src = np.concatenate([all_keys[:, 0], all_keys[:, 1]])
     dst = np.concatenate([all_keys[:, 1], all_keys[:, 0]])
-    sopp = np.concatenate([edge_opp, edge_opp])
     scorner = np.concatenate([edge_corner, edge_corner])
     sbias = np.concatenate([edge_bias, edge_bias])
     order = np.lexsort((dst, src))
-    src, dst, sopp, sbias, scorner = (a[order] for a in (src, dst, sopp, sbias, scorner))
+    src, dst, sbias, scorner = (a[order] for a in (src, dst, sbias, scorner))
     rowstart = np.searchsorted(src, np.arange(n))
     slot = np.arange(len(src)) - rowstart[src]
     R = int(max(1, slot.max(initial=0) + 1))
@@ -439,19 +448,23 @@ def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: flo
     ring = np.repeat(self_idx[:, None], R, axis=1)
     ring_mask = np.zeros((n, R), bool)
     ring_bias = np.zeros((n, R))
-    opposite = np.repeat(self_idx[:, None, None], R, axis=1).repeat(P, axis=2)
     ring[src, slot] = dst
     ring_mask[src, slot] = True
     ring_bias[src, slot] = sbias
-    has = sopp >= 0
-    fill = np.where(has, sopp, src[:, None])
-    opposite[src, slot] = fill
-    opposite_mask = np.zeros((n, R, P), bool)
-    opposite_mask[src, slot] = has
     corner = np.full((n, R, P), 3 * len(faces), dtype=np.int64)
     corner[src, slot] = scorner
-    return (ring.astype(np.int32), ring_mask, opposite.astype(np.int32), opposite_mask, ring_bias,
-            corner)
+    return ring.astype(np.int32), ring_mask, ring_bias, corner
+
+
+def opposites(faces: np.ndarray, corner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The opposite vertex of each ``corner`` entry (see :class:`MeshGraph`): (n, R, P) int32,
+    the row's own index where there is none, and the (n, R, P) bool mask of real entries."""
+    flat = np.asarray(faces, np.int64).reshape(-1)
+    has = corner < len(flat)
+    t, c = np.divmod(np.where(has, corner, 0), 3)
+    own = np.broadcast_to(np.arange(corner.shape[0])[:, None, None], corner.shape)
+    vertex = flat[3 * t + (c + 2) % 3] if len(flat) else own
+    return np.where(has, vertex, own).astype(np.int32), has
 
 
 def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
@@ -541,7 +554,7 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
         ncomp = int(connected_components(adj, directed=False)[0])
     report["bridges"] = len(bridges)
     report["components"] = ncomp
-    ring, ring_mask, opposite, opposite_mask, ring_bias, corner = neighbourhoods(
+    ring, ring_mask, ring_bias, corner = neighbourhoods(
         len(positions), faces_g, bridges, C.BRIDGE_WEIGHT
     )
     return MeshGraph(
@@ -549,8 +562,6 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
         faces=faces_g,
         ring=ring,
         ring_mask=ring_mask,
-        opposite=opposite,
-        opposite_mask=opposite_mask,
         ring_bias=ring_bias,
         corner=corner,
         center=center,

@@ -348,7 +348,7 @@ def test_noisy_clouds_take_more_neighbours(capsule_points):
 
 
 def test_every_triangle_at_an_edge_counts():
-    from jaxskel.meshgraph import _undirected_edges, neighbourhoods
+    from jaxskel.meshgraph import _undirected_edges, neighbourhoods, opposites
 
     g = jaxskel.load(shapes.cylinder().scan(1500, noise=0.01, seed=3))
     _, inverse, _ = _undirected_edges(g.faces)
@@ -356,16 +356,20 @@ def test_every_triangle_at_an_edge_counts():
     relabel = np.random.default_rng(1).permutation(g.n)
     faces = relabel[g.faces][np.random.default_rng(2).permutation(len(g.faces))]
 
-    def triples(ring, mask, opposite, opposite_mask, labels):
+    def triples(faces, ring, mask, corner, labels):
+        opposite, opposite_mask = opposites(faces, corner)
         i, k, p = np.nonzero(opposite_mask & mask[:, :, None])
         return {(labels[a], labels[b], labels[c])
                 for a, b, c in zip(i, ring[i, k], opposite[i, k, p], strict=True)}
 
-    a = neighbourhoods(g.n, g.faces, np.zeros((0, 2), int), 0.0, max_opposites=None)
-    b = neighbourhoods(g.n, faces, np.zeros((0, 2), int), 0.0, max_opposites=None)
-    assert triples(*a[:4], relabel) == triples(*b[:4], np.arange(g.n))
-    assert triples(*a[:4], relabel) == triples(g.ring, g.ring_mask, g.opposite,
-                                               g.opposite_mask, relabel)
+    def of(faces):
+        ring, mask, _, corner = neighbourhoods(g.n, faces, np.zeros((0, 2), int), 0.0,
+                                               max_opposites=None)
+        return faces, ring, mask, corner
+
+    assert triples(*of(g.faces), relabel) == triples(*of(faces), np.arange(g.n))
+    assert triples(*of(g.faces), relabel) == triples(g.faces, g.ring, g.ring_mask, g.corner,
+                                                     relabel)
 
 
 def test_a_noisy_skeleton_does_not_follow_the_point_order():
