@@ -443,6 +443,25 @@ def segment_skeleton(skel: Skeleton, points: np.ndarray, inside=None,
     return out
 
 
+def _pools(order: np.ndarray, start: np.ndarray, owners: np.ndarray, nodes: np.ndarray):
+    """The points mapped to ``nodes[i]``, for every pair ``i``, as flat (owner, point) arrays
+    in pair order (``order``/``start``: the points sorted by node and each node's range)."""
+    lo, size = start[nodes], start[nodes + 1] - start[nodes]
+    first = np.cumsum(size) - size
+    idx = np.repeat(lo - first, size) + np.arange(int(size.sum()))
+    return np.repeat(owners, size), order[idx]
+
+
+def _weighted_mean(entry: np.ndarray, weight: np.ndarray, off: np.ndarray, n: int):
+    """Per entry ``e < n``, the ``weight``-weighted mean of the rows of ``off`` (m, 3) whose
+    ``entry`` is ``e`` (0 where the weights sum to 0), and the weight sums (n,)."""
+    total = np.bincount(entry, weights=weight, minlength=n)
+    num = np.stack([np.bincount(entry, weights=weight * off[:, d], minlength=n)
+                    for d in range(3)], axis=1)
+    ok = total > 0
+    return np.where(ok[:, None], num / np.where(ok, total, 1.0)[:, None], 0.0), total
+
+
 def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
              window: int = 2, weights: np.ndarray | None = None,
              smoothing: float = 0.0) -> Skeleton:
@@ -453,7 +472,8 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
     window``, around the plane through the node perpendicular to the tangent: full weight within
     a quarter of a node spacing, falling to 0 at three quarters. The node moves, within that
     plane, to the slab's weighted centroid. A leaf moves sideways
-    to the centroid of its own vertices; junctions stay.
+    to the centroid of its own vertices; junctions stay. Nodes of segments shorter than three
+    nodes stay, and so does a node with fewer than six vertices in its slab.
 
     Notes
     -----
@@ -469,53 +489,67 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
     deg = skel.degree
     order = np.argsort(skel.vertex_node, kind="stable")
     start = np.searchsorted(skel.vertex_node[order], np.arange(k + 1))
+    # Every interior node of a segment (prev, node, next) with the nodes of its window, and
+    # every leaf that ends a segment with the node next to it; fixed over the iterations.
+    none = np.zeros(0, np.int64)
+    prev, mid, nxt, win_owner, win_node = ([none] for _ in range(5))
+    leaf, toward = [], []
+    base = 0  # entries so far
+    for seg in skel.segments:
+        seg = np.asarray(seg, dtype=np.int64)
+        m = len(seg)
+        if m < 3:
+            continue
+        j = np.arange(1, m - 1)
+        prev.append(seg[j - 1])
+        mid.append(seg[j])
+        nxt.append(seg[j + 1])
+        at = j[:, None] + np.arange(-window, window + 1)
+        inside = (at >= 0) & (at < m)
+        win_owner.append(np.broadcast_to((base + j - 1)[:, None], at.shape)[inside])
+        win_node.append(seg[at[inside]])
+        base += m - 2
+        for end, near in ((0, 1), (m - 1, m - 2)):
+            if deg[seg[end]] == 1:
+                leaf.append(seg[end])
+                toward.append(seg[near])
+    prev, mid, nxt = np.concatenate(prev), np.concatenate(mid), np.concatenate(nxt)
+    slab_entry, slab_point = _pools(order, start, np.concatenate(win_owner),
+                                    np.concatenate(win_node))
+    leaf, toward = np.asarray(leaf, np.int64), np.asarray(toward, np.int64)
+    own_entry, own_point = _pools(order, start, np.arange(len(leaf)), leaf)
+    slab_size = np.bincount(slab_entry, minlength=len(mid))
+    own_size = np.bincount(own_entry, minlength=len(leaf))
     for _ in range(iterations):
         new = nodes.copy()
-        for seg in skel.segments:
-            m = len(seg)
-            if m < 3:
-                continue
-            for j in range(1, m - 1):
-                a, c, b = nodes[seg[j - 1]], nodes[seg[j]], nodes[seg[j + 1]]
-                t = b - a
-                tn = float(np.linalg.norm(t))
-                if tn <= 0:
-                    continue
-                t = t / tn
-                lo, hi = max(0, j - window), min(m, j + window + 1)
-                pool = np.concatenate([order[start[v]:start[v + 1]] for v in seg[lo:hi]])
-                if len(pool) < 6:
-                    continue
-                half = 0.25 * (np.linalg.norm(c - a) + np.linalg.norm(b - c))
-                off = points[pool] - c
-                along = off @ t
-                # A soft slab: full weight within half/2 of the plane, falling linearly to 0 at
-                # 3·half/2. With a hard edge at half, a vertex crossing it moved the centroid by
-                # a jump, and rounding-level differences (another vertex order) grew to 1% of
-                # the diagonal over the iterations.
-                soft = np.clip(1.5 - np.abs(along) / half, 0.0, 1.0)
-                sel = soft > 0
-                if sel.sum() < 6:
-                    continue
-                ws = w_all[pool][sel] * soft[sel]
-                if not ws.sum() > 0:
-                    continue
-                shift = (ws[:, None] * off[sel]).sum(axis=0) / ws.sum()
-                new[seg[j]] = c + shift - (shift @ t) * t
-            # A leaf moves sideways onto the centroid of its own vertices (the cap of a limb).
-            for end, nxt in ((0, 1), (m - 1, m - 2)):
-                leaf = seg[end]
-                if deg[leaf] != 1:
-                    continue
-                t = nodes[leaf] - nodes[seg[nxt]]
-                tn = float(np.linalg.norm(t))
-                own = order[start[leaf]:start[leaf + 1]]
-                ws = w_all[own]
-                if tn <= 0 or len(own) < 6 or not ws.sum() > 0:
-                    continue
-                t = t / tn
-                shift = (ws[:, None] * (points[own] - nodes[leaf])).sum(axis=0) / ws.sum()
-                new[leaf] = nodes[leaf] + shift - (shift @ t) * t
+        a, c, b = nodes[prev], nodes[mid], nodes[nxt]
+        t = b - a
+        tn = np.linalg.norm(t, axis=1)
+        t = t / np.where(tn > 0, tn, 1.0)[:, None]
+        half = 0.25 * (np.linalg.norm(c - a, axis=1) + np.linalg.norm(b - c, axis=1))
+        off = points[slab_point] - c[slab_entry]
+        along = np.einsum("ij,ij->i", off, t[slab_entry])
+        # A soft slab: full weight within half/2 of the plane, falling linearly to 0 at
+        # 3·half/2. With a hard edge at half, a vertex crossing it moved the centroid by a
+        # jump, and rounding-level differences (another vertex order) grew to 1% of the
+        # diagonal over the iterations.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            soft = np.clip(1.5 - np.abs(along) / half[slab_entry], 0.0, 1.0)
+        soft = np.where(soft > 0, soft, 0.0)  # (0/0 on a zero spacing: no weight)
+        count = np.bincount(slab_entry, weights=soft > 0, minlength=len(mid))
+        shift, total = _weighted_mean(slab_entry, w_all[slab_point] * soft, off, len(mid))
+        move = (tn > 0) & (slab_size >= 6) & (count >= 6) & (total > 0)
+        shift = shift - np.einsum("ij,ij->i", shift, t)[:, None] * t
+        new[mid[move]] = (c + shift)[move]
+        # A leaf moves sideways onto the centroid of its own vertices (the cap of a limb).
+        t = nodes[leaf] - nodes[toward]
+        tn = np.linalg.norm(t, axis=1)
+        t = t / np.where(tn > 0, tn, 1.0)[:, None]
+        shift, total = _weighted_mean(own_entry, w_all[own_point],
+                                      points[own_point] - nodes[leaf][own_entry], len(leaf))
+        move = (tn > 0) & (own_size >= 6) & (total > 0)
+        shift = shift - np.einsum("ij,ij->i", shift, t)[:, None] * t
+        new[leaf[move]] = (nodes[leaf] + shift)[move]
         nodes = new
         if smoothing > 0:
             # Taubin smoothing along each chain (ends and junctions fixed): a shrinking step λ and
@@ -523,8 +557,8 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
             for step in (smoothing, -(smoothing + 0.03)):
                 for seg in skel.segments:
                     if len(seg) >= 3:
-                        mid = 0.5 * (nodes[seg[:-2]] + nodes[seg[2:]])
-                        nodes[seg[1:-1]] = (1 - step) * nodes[seg[1:-1]] + step * mid
+                        mid_pt = 0.5 * (nodes[seg[:-2]] + nodes[seg[2:]])
+                        nodes[seg[1:-1]] = (1 - step) * nodes[seg[1:-1]] + step * mid_pt
     return Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root,
                                coordinates=False, params=skel.params, timings=skel.timings,
                                diagnostics=skel.diagnostics)

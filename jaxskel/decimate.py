@@ -33,8 +33,10 @@ def _edge_counts(faces: np.ndarray) -> np.ndarray:
     return count
 
 
-def _euler(n: int, faces: np.ndarray) -> int:
-    return n - len(_edge_counts(faces)) + len(faces)
+def _topology(n: int, faces: np.ndarray) -> tuple[int, bool]:
+    """Euler characteristic and closedness (every edge in two faces) of a mesh."""
+    count = _edge_counts(faces)
+    return n - len(count) + len(faces), bool(np.all(count == 2))
 
 
 def _drop_fins(v2: np.ndarray, f2: np.ndarray, mapping: np.ndarray):
@@ -94,8 +96,7 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, max_vertices: int
             "`jaxskel[large]` (fast-simplification) to contract a decimated copy of it, which "
             "is much faster. Contracting at full resolution.", ContractionWarning, stacklevel=3)
         return None
-    closed = bool(np.all(_edge_counts(faces) == 2))
-    chi = _euler(len(vertices), faces)
+    chi, closed = _topology(len(vertices), faces)
     for factor in RETRY_FACTORS:
         target = factor * max_vertices
         if target >= len(vertices):
@@ -110,8 +111,10 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, max_vertices: int
                                      np.asarray(f2, dtype=np.int64),
                                      np.asarray(mapping, dtype=np.int64))
         ok = (len(f2) > 0 and mapping.min() >= 0 and mapping.max() < len(v2)
-              and len(unique_values(f2)) == len(v2) and _euler(len(v2), f2) == chi
-              and (not closed or bool(np.all(_edge_counts(f2) == 2))))
+              and len(unique_values(f2)) == len(v2))
+        if ok:
+            chi2, closed2 = _topology(len(v2), f2)
+            ok = chi2 == chi and (closed2 or not closed)
         if ok:
             # Positions of the decimated vertices: the optimal quadric points. Degenerate
             # triangles are removed later by the graph's own cleaning.

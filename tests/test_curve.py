@@ -139,6 +139,23 @@ def test_recentre_moves_zigzag_onto_axis():
     np.testing.assert_allclose(out.nodes[[0, -1]], zig[[0, -1]], atol=0.02)
 
 
+def test_recentre_moves_a_leaf_sideways_and_keeps_sparsely_sampled_nodes():
+    axis = np.stack([np.linspace(0, 4, 9), np.zeros(9), np.zeros(9)], 1)
+    pts = _tube_points(axis)
+    vn = np.clip(np.round(pts[:, 0] / 0.5).astype(int), 0, 8)
+    off = axis.copy()
+    off[8] += [0.0, 0.1, 0.0]  # the leaf, half a radius off the axis
+    skel = Skeleton.from_graph(off, np.stack([np.arange(8), np.arange(1, 9)], 1), vn, pts)
+    out = recentre(skel, pts, iterations=1)
+    # Sideways (across the tilted limb) towards its vertices' centroid, not along the limb.
+    assert abs(out.nodes[8, 1]) < 0.05 and abs(out.nodes[8, 0] - 4.0) < 0.05
+    # Three nodes with four vertices in all: no slab holds six, nothing moves.
+    few = np.array([[0, 0.3, 0], [1, -0.3, 0], [2, 0.3, 0], [1, 0.3, 0.0]])
+    zig = np.array([[0, 0, 0], [1, 0.2, 0], [2, 0, 0.0]])
+    sparse = Skeleton.from_graph(zig, np.array([[0, 1], [1, 2]]), np.array([0, 1, 2, 1]), few)
+    np.testing.assert_array_equal(recentre(sparse, few).nodes, zig)
+
+
 def test_densify_and_segment_skeleton_on_a_bent_tube():
     axis = np.array([[0, 0, 0], [2, 0, 0], [2, 2, 0.0]])
     pts = _tube_points(axis, per=20)
