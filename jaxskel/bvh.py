@@ -59,6 +59,8 @@ _CONE_MARGIN = 1e-9
 _CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 _WORKERS = max(1, min(8, _CORES or 1))
 _RAYS_PER_WORKER = 4096
+# The same for winding-number queries (inside tests).
+_QUERIES_PER_WORKER = 256
 # Guard for divisions by lengths and areas.
 _TINY = 1e-300
 
@@ -316,7 +318,22 @@ class FaceTree:
         return out
 
     def winding(self, points: np.ndarray, beta: float) -> np.ndarray:
-        """Generalised winding number at (m, 3) points, dipole far field beyond beta radii."""
+        """Generalised winding number at (m, 3) points, dipole far field beyond beta radii.
+
+        The points are split into one contiguous range per core (``_WORKERS``, at least
+        ``_QUERIES_PER_WORKER`` each), walked in threads, as in :meth:`first_hit`."""
+        p = np.asarray(points, dtype=np.float64)
+        n = len(p)
+        workers = int(min(_WORKERS, max(1, n // _QUERIES_PER_WORKER)))
+        if workers == 1:
+            return self._winding(p, beta)
+        cuts = np.linspace(0, n, workers + 1).round().astype(np.int64)
+        with ThreadPoolExecutor(workers) as pool:
+            parts = pool.map(lambda lo_hi: self._winding(p[lo_hi[0]:lo_hi[1]], beta),
+                             zip(cuts[:-1], cuts[1:], strict=True))
+            return np.concatenate(list(parts))
+
+    def _winding(self, points: np.ndarray, beta: float) -> np.ndarray:
         p = np.ascontiguousarray(points.T)
         out = np.zeros(p.shape[1])
         beta2 = beta * beta
