@@ -63,3 +63,19 @@ def test_inside_level_below_half_counts_the_surface_as_inside():
     points = np.array([[0.0, 0, 0], [0.0, 0.1, 0.5], [0, 0, 0.7]])  # inside, on a face, outside
     assert tree.inside(points, level=0.25).tolist() == [True, True, False]
     assert tree.inside(points[[0, 2]]).tolist() == [True, False]
+
+
+def test_winding_of_many_points_in_threads_matches_one_range_and_a_sphere():
+    from jaxskel import bvh
+
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    tree = FaceTree(np.asarray(sphere.vertices), np.asarray(sphere.faces))
+    rng = np.random.default_rng(0)
+    points = rng.uniform(-1.5, 1.5, (3000, 3))
+    w = tree.winding(points, 2.0)
+    one = tree._winding(points, 2.0)  # the whole set as one range
+    np.testing.assert_allclose(w, one, atol=1e-12)
+    r = np.linalg.norm(points, axis=1)
+    clear = np.abs(r - 1.0) > 0.05  # away from the faceted surface
+    np.testing.assert_array_equal(np.abs(w[clear]) > 0.5, r[clear] < 1.0)
+    assert bvh._WORKERS == 1 or len(points) // bvh._QUERIES_PER_WORKER > 1
