@@ -1,0 +1,176 @@
+"""Convergence rate of the contraction's multigrid cycle, and of smoothed aggregation, by size.
+
+The contraction preconditions each CG step by ``P⁻²``, each ``P⁻¹`` two Chebyshev-accelerated
+cycles of :mod:`jaxskel.multigrid` (unsmoothed pairwise aggregation, W-cycles, over-corrected
+coarse corrections). This script measures how well one cycle approximates ``P⁻¹`` as the mesh
+grows: the asymptotic residual reduction per cycle of the stationary iteration
+``z ← z + B (b − P z)`` on the first outer iteration's ``P`` (with ``W_L`` raised eightfold,
+about the fourth iteration's), for
+
+- ``kernel``: jaxskel's own cycle (``multigrid.vcycle``, as compiled into the contraction);
+- ``SA-V`` and ``SA-W``: a smoothed-aggregation prototype in scipy on the same aggregates
+  (prolongator ``(I − ω D⁻¹P) P_tent``, ``ω = 4/(3 ρ(D⁻¹P))``, the same Jacobi–Chebyshev
+  smoother, V- and W-cycles, no over-correction), which the kernel does not use.
+
+Meshes: the camel of ``speed.py``'s ladder at full resolution (5k, 20k, 80k vertices) and
+decimated to 10k as ``skeletonize`` contracts it. Lower is better; a rate that grows with the
+mesh means more CG iterations on larger meshes.
+
+    python benchmarks/multigrid_rates.py [--levels 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spl
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from speed import LADDER_SOURCE  # noqa: E402
+
+import jaxskel  # noqa: E402
+from jaxskel import contraction as C  # noqa: E402
+from jaxskel import laplacian as lap  # noqa: E402
+from jaxskel import multigrid as mg  # noqa: E402
+
+CYCLES = 12  # stationary cycles; the rate is the mean of the last three reductions
+
+
+def operator(graph, boost: float = 8.0):
+    """The first iteration's ``P`` for ``graph`` with ``W_L`` × ``boost``: the kernel's padded
+    neighbourhoods, hierarchy, levels, and the same operator on the real rows as scipy CSR."""
+    p = C.ContractionParams()
+    nb, h, _, n_pad = C._kernel_inputs([graph], p, True)
+    x = jnp.asarray(C._scan_inputs(graph, p, n_pad)[0])
+    _, state = C._start(x, nb, p)
+    w = jnp.maximum(lap.cotangent_weights(x, nb), 0.0)
+    wl = boost * state.wl
+    levels = mg.setup(h, wl[:, None] * w, state.wh)
+    n = graph.n
+    ring, mask = np.asarray(nb.ring), np.asarray(nb.ring_mask)
+    rows = np.repeat(np.arange(n_pad), ring.shape[1])
+    cols = ring.reshape(-1)
+    val = (np.asarray(wl)[:, None] * np.asarray(w, np.float64)).reshape(-1) * mask.reshape(-1)
+    keep = (rows < n) & (cols < n) & (rows != cols) & (val != 0)
+    off = sp.csr_matrix((val[keep], (rows[keep], cols[keep])), shape=(n, n))
+    off = 0.5 * (off + off.T)
+    a = sp.diags(np.asarray(state.wh, np.float64)[:n] + np.asarray(off.sum(axis=1)).ravel()) - off
+    return levels, h, a.tocsr(), n_pad
+
+
+def rate(apply_cycle, matvec, b) -> float:
+    z = np.zeros_like(b)
+    norms = [np.linalg.norm(b)]
+    for _ in range(CYCLES):
+        z = z + apply_cycle(b - matvec(z))
+        norms.append(np.linalg.norm(b - matvec(z)))
+    r = np.array(norms[1:]) / np.array(norms[:-1])
+    return float(np.mean(r[-3:]))
+
+
+def _chebyshev(a, d, lam, r, degree=3, ratio=4.0):
+    lo, hi = lam / ratio, lam
+    theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
+    sigma = theta / delta
+    rho = 1.0 / sigma
+    dx = r / d[:, None] / theta
+    x = dx.copy()
+    res = r.copy()
+    for _ in range(degree - 1):
+        res = res - a @ dx
+        rho_new = 1.0 / (2.0 * sigma - rho)
+        dx = rho_new * rho * dx + 2.0 * rho_new / delta * res / d[:, None]
+        rho = rho_new
+        x = x + dx
+    return x
+
+
+def smoothed_levels(a, h, n: int, coarsest: int = mg.COARSEST):
+    """Smoothed-aggregation levels ``(A, P, diag, λ)`` over the kernel's aggregates."""
+    out, real, lvl = [], np.arange(n), 0
+    while a.shape[0] > coarsest and lvl < len(h.agg):
+        agg = np.asarray(h.agg[lvl])[real]
+        real, coarse = np.unique(agg, return_inverse=True)
+        tent = sp.csr_matrix((np.ones(a.shape[0]), (np.arange(a.shape[0]), coarse)),
+                             shape=(a.shape[0], len(real)))
+        d = a.diagonal()
+        dinv_a = sp.diags(1.0 / d) @ a
+        lam = float(abs(spl.eigs(dinv_a, k=1, which="LM", return_eigenvectors=False,
+                                 tol=1e-3)[0]))
+        prolong = (tent - (4.0 / (3.0 * lam)) * (dinv_a @ tent)).tocsr()
+        out.append((a, prolong, d, lam))
+        a = (prolong.T @ a @ prolong).tocsr()
+        lvl += 1
+    out.append((a, None, a.diagonal(), None))
+    return out
+
+
+def smoothed_cycle(levels, lvl, r, gamma):
+    a, prolong, d, lam = levels[lvl]
+    if prolong is None:
+        return np.linalg.solve(a.toarray(), r)
+    x = _chebyshev(a, d, lam, r)
+    rc = prolong.T @ (r - a @ x)
+    coarse = levels[lvl + 1][0]
+    ec = np.zeros_like(rc)
+    for _ in range(gamma if levels[lvl + 1][1] is not None else 1):
+        ec = ec + smoothed_cycle(levels, lvl + 1, rc - coarse @ ec, gamma)
+    x = x + prolong @ ec
+    return x + _chebyshev(a, d, lam, r - a @ x)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--levels", type=int, default=3, help="subdivision steps of the camel (×4)")
+    args = ap.parse_args(argv)
+    if not LADDER_SOURCE.exists():
+        print("the camel of ../shared/data is missing", file=sys.stderr)
+        return 1
+    import trimesh
+
+    m = trimesh.load(LADDER_SOURCE, process=False, force="mesh")
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    cases = []
+    for step in range(args.levels):
+        if step:
+            v, f = trimesh.remesh.subdivide(v, f)
+        cases.append((f"camel ×{4 ** step}", v, f, None))
+        if step == 1:
+            cases.append(("camel ×4 decimated", v, f, jaxskel.constants.SKELETON_MAX_VERTICES))
+    print("| mesh | V | levels | kernel W-cycle | SA-V | SA-W | SA coarse entries per row |")
+    print("|---|---|---|---|---|---|---|")
+    for label, v, f, cap in cases:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            graph = jaxskel.load((v, f), max_vertices=cap)
+        levels, h, a, n_pad = operator(graph)
+        n = graph.n
+        b = np.random.default_rng(0).normal(size=(n, 3))
+        cyc = jax.jit(lambda r, lv=levels: mg.vcycle(lv, r, degree=3, gamma=2))
+
+        def kernel_cycle(r, cyc=cyc, n=n, n_pad=n_pad):
+            full = np.zeros((n_pad, 3), np.float32)
+            full[:n] = r
+            return np.asarray(cyc(jnp.asarray(full)), np.float64)[:n]
+
+        sa = smoothed_levels(a, h, n)
+        row = [rate(kernel_cycle, lambda z, a=a: a @ z, b)]
+        row += [rate(lambda r, g=g, sa=sa: smoothed_cycle(sa, 0, r, g), lambda z, a=a: a @ z, b)
+                for g in (1, 2)]
+        nnz = "/".join(f"{lv[0].nnz / lv[0].shape[0]:.0f}" for lv in sa)
+        print(f"| {label} | {n} | {len(h.agg) + 1} | {row[0]:.3f} | {row[1]:.3f} | "
+              f"{row[2]:.3f} | {nnz} |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
