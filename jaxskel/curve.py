@@ -520,6 +520,7 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
     own_entry, own_point = _pools(order, start, np.arange(len(leaf)), leaf)
     slab_size = np.bincount(slab_entry, minlength=len(mid))
     own_size = np.bincount(own_entry, minlength=len(leaf))
+    slab_xyz, slab_w = points[slab_point], w_all[slab_point]
     for _ in range(iterations):
         new = nodes.copy()
         a, c, b = nodes[prev], nodes[mid], nodes[nxt]
@@ -527,17 +528,20 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
         tn = np.linalg.norm(t, axis=1)
         t = t / np.where(tn > 0, tn, 1.0)[:, None]
         half = 0.25 * (np.linalg.norm(c - a, axis=1) + np.linalg.norm(b - c, axis=1))
-        off = points[slab_point] - c[slab_entry]
-        along = np.einsum("ij,ij->i", off, t[slab_entry])
+        # Distance of each pool point from its node's plane: p·t − c·t.
+        along = np.einsum("ij,ij->i", slab_xyz, t[slab_entry]) - np.einsum("ij,ij->i", c, t)[
+            slab_entry]
         # A soft slab: full weight within half/2 of the plane, falling linearly to 0 at
         # 3·half/2. With a hard edge at half, a vertex crossing it moved the centroid by a
         # jump, and rounding-level differences (another vertex order) grew to 1% of the
         # diagonal over the iterations.
         with np.errstate(divide="ignore", invalid="ignore"):
-            soft = np.clip(1.5 - np.abs(along) / half[slab_entry], 0.0, 1.0)
-        soft = np.where(soft > 0, soft, 0.0)  # (0/0 on a zero spacing: no weight)
-        count = np.bincount(slab_entry, weights=soft > 0, minlength=len(mid))
-        shift, total = _weighted_mean(slab_entry, w_all[slab_point] * soft, off, len(mid))
+            soft = 1.5 - np.abs(along) / half[slab_entry]
+        hit = np.flatnonzero(soft > 0)  # (0/0 on a zero spacing: no weight)
+        entry = slab_entry[hit]
+        count = np.bincount(entry, minlength=len(mid))
+        shift, total = _weighted_mean(entry, slab_w[hit] * np.minimum(soft[hit], 1.0),
+                                      slab_xyz[hit] - c[entry], len(mid))
         move = (tn > 0) & (slab_size >= 6) & (count >= 6) & (total > 0)
         shift = shift - np.einsum("ij,ij->i", shift, t)[:, None] * t
         new[mid[move]] = (c + shift)[move]
