@@ -16,7 +16,12 @@ Meshes: the camel of ``speed.py``'s ladder at full resolution (5k, 20k, 80k vert
 decimated to 10k as ``skeletonize`` contracts it. Lower is better; a rate that grows with the
 mesh means more CG iterations on larger meshes.
 
-    python benchmarks/multigrid_rates.py [--levels 3]
+With ``--cg``, a second table: on the 10k decimated camel, the CG iterations of outer
+iterations 1, 6 and 8 (the state rebuilt by contracting that far) for the kernel's own
+preconditioner (its history) against the same flexible CG in scipy with ``P⁻²``, each
+``P⁻¹`` exact (sparse LU), one or two smoothed-aggregation V-cycles.
+
+    python benchmarks/multigrid_rates.py [--levels 3] [--cg]
 """
 
 from __future__ import annotations
@@ -128,9 +133,94 @@ def smoothed_cycle(levels, lvl, r, gamma):
     return x + _chebyshev(a, d, lam, r - a @ x)
 
 
+def _laplacian(vals, ring, mask, n):
+    """``L`` (n, n) CSR of slot weights ``vals`` (n_pad, R): ``(L x)_i = Σ_j w_ij (x_j − x_i)``."""
+    rows = np.repeat(np.arange(ring.shape[0]), ring.shape[1])
+    cols, val = ring.reshape(-1), (vals * mask).reshape(-1)
+    keep = (rows < n) & (cols < n) & (rows != cols) & (val != 0)
+    w = sp.csr_matrix((val[keep], (rows[keep], cols[keep])), shape=(n, n))
+    return (w - sp.diags(np.asarray(w.sum(axis=1)).ravel())).tocsr()
+
+
+def _flexible_cg(a, b, x0, precond, tol: float, maxiter: int = 500) -> int:
+    """Iterations of the kernel's flexible CG (Polak–Ribière β, every column's relative
+    residual below ``tol``) on ``a x = b`` from ``x0``."""
+    x, r = x0.copy(), b - a @ x0
+    z_old, p, rz = np.zeros_like(r), np.zeros_like(r), np.ones(r.shape[1])
+    bn = np.linalg.norm(b, axis=0)
+    for k in range(maxiter):
+        if np.max(np.linalg.norm(r, axis=0) / bn) <= tol:
+            return k
+        z = precond(r)
+        rz_new = np.sum(r * z, axis=0)
+        beta = np.maximum(np.sum(r * (z - z_old), axis=0) / rz, 0.0) if k else 0.0
+        p = z + beta * p
+        ap = a @ p
+        alpha = rz_new / np.sum(p * ap, axis=0)
+        x, r, z_old, rz = x + alpha * p, r - alpha * ap, z, rz_new
+    return maxiter
+
+
+def _state(graph, p, nb, n_pad, k: int):
+    """The kernel-frame positions (n_pad, 3), ``W_H`` (n,) and ``W_L`` after ``k`` outer
+    iterations (``W_L`` doubles, ``W_H`` follows the one-ring areas)."""
+    frame, start = C._start(jnp.asarray(C._scan_inputs(graph, p, n_pad)[0]), nb, p)
+    n = graph.n
+    if k == 0:
+        return jnp.asarray(C._scan_inputs(graph, p, n_pad)[0]), np.asarray(start.wh)[:n], \
+            float(start.wl[0])
+    xs = np.asarray(jaxskel.contract(graph, p.replace(max_iterations=k))[4])
+    x = np.zeros((n_pad, 3), np.float32)
+    x[:n] = xs @ np.asarray(graph.axes)
+    x = jnp.asarray(x)
+    area = np.asarray(lap.one_ring_areas(x, nb), np.float64)
+    area0 = np.asarray(frame.area0, np.float64)
+    cap = jaxskel.constants.WH_CAP
+    wh = np.minimum(p.wh0 * area0 / np.maximum(area, area0 / cap**2 + jaxskel.constants.TINY),
+                    cap)
+    return x, wh[:n], float(start.wl[0]) * p.sl ** k
+
+
+def _solver_counts(a, b, x0, pm, h, n: int, tol: float) -> list[int]:
+    """CG iterations on ``a x = b`` with ``P⁻²`` for ``P = pm``: exact, one and two SA-V."""
+    lu = spl.splu(pm.tocsc())
+    sa = smoothed_levels(pm, h, n)
+
+    def cycles(r, m):
+        z = np.zeros_like(r)
+        for _ in range(m):
+            z = z + smoothed_cycle(sa, 0, r - pm @ z, 1)
+        return z
+
+    out = [_flexible_cg(a, b, x0, lambda r: lu.solve(lu.solve(r)), tol)]
+    return out + [_flexible_cg(a, b, x0, lambda r, m=m: cycles(cycles(r, m), m), tol)
+                  for m in (1, 2)]
+
+
+def cg_counts(graph, iterations=(0, 5, 7)):
+    """Rows (outer iteration, kernel, exact, SA-V ×1, SA-V ×2) of CG iteration counts."""
+    p = C.ContractionParams()
+    nb, h, _, n_pad = C._kernel_inputs([graph], p, True)
+    kernel = np.asarray(jaxskel.contract(graph, p).history.cg_iterations)
+    n = graph.n
+    ring, mask = np.asarray(nb.ring), np.asarray(nb.ring_mask)
+    out = []
+    for k in iterations:
+        x, wh, wl = _state(graph, p, nb, n_pad, k)
+        w = np.asarray(lap.cotangent_weights(x, nb), np.float64)
+        lap_w = _laplacian(w, ring, mask, n)
+        a = (wl * wl) * (lap_w.T @ lap_w) + sp.diags(wh * wh)
+        pm = (sp.diags(wh) - wl * _laplacian(np.maximum(w, 0.0), ring, mask, n)).tocsr()
+        x0 = np.asarray(x, np.float64)[:n]
+        b = (wh * wh)[:, None] * x0
+        out.append([k + 1, int(kernel[k])] + _solver_counts(a, b, x0, pm, h, n, p.cg_tol))
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--levels", type=int, default=3, help="subdivision steps of the camel (×4)")
+    ap.add_argument("--cg", action="store_true", help="also the CG iterations (10k camel)")
     args = ap.parse_args(argv)
     if not LADDER_SOURCE.exists():
         print("the camel of ../shared/data is missing", file=sys.stderr)
@@ -169,6 +259,13 @@ def main(argv=None) -> int:
         nnz = "/".join(f"{lv[0].nnz / lv[0].shape[0]:.0f}" for lv in sa)
         print(f"| {label} | {n} | {len(h.agg) + 1} | {row[0]:.3f} | {row[1]:.3f} | "
               f"{row[2]:.3f} | {nnz} |", flush=True)
+        if args.cg and cap is not None:
+            decimated = graph
+    if args.cg:
+        print("\n| outer iteration | kernel | exact P⁻¹ | SA-V ×1 | SA-V ×2 |")
+        print("|---|---|---|---|---|")
+        for row in cg_counts(decimated):
+            print("| " + " | ".join(map(str, row)) + " |", flush=True)
     return 0
 
 
