@@ -752,38 +752,62 @@ def inside_paths(nodes: np.ndarray, edges: np.ndarray, vertices: np.ndarray,
     points = cand[:, 0][ok[:, 0]] if len(used) else np.zeros((0, 3))
     cand_tree = cKDTree(points) if len(points) else None
     ends_inside = tree.inside(np.concatenate([a, b])).reshape(2, -1).all(axis=0)
-    paths: list[np.ndarray | None] = []
-    for e in range(len(edges)):
-        if not ends_inside[e] or cand_tree is None:
-            paths.append(None)
-            continue
+    paths: list[np.ndarray | None] = [None] * len(edges)
+    if cand_tree is None:
+        return paths
+    # Each edge's graph: its ends and the chord midpoints near it, each point joined to its
+    # nearest neighbours where the segment between them is clear. The segments of all edges
+    # are tested in one batch (each ray's test is its own, so batching changes nothing).
+    todo = np.flatnonzero(ends_inside)
+    local_pts, pairs = [], []
+    for e in todo:
         local = np.asarray(cand_tree.query_ball_point(middle[e], reach * length[e]),
                            dtype=np.int64)
         pts = np.concatenate([a[e:e + 1], b[e:e + 1], points[np.sort(local)]])
         k = min(neighbours, len(pts) - 1)
         dist, nb = cKDTree(pts).query(pts, k=k + 1)
-        i = np.repeat(np.arange(len(pts)), k)
-        j = nb[:, 1:].ravel()
-        clear = clear_segments(tree, pts[i], pts[j])
-        graph = coo_matrix((dist[:, 1:].ravel()[clear], (i[clear], j[clear])),
-                           shape=(len(pts), len(pts)))
+        local_pts.append(pts)
+        pairs.append((np.repeat(np.arange(len(pts)), k), nb[:, 1:].ravel(), dist[:, 1:].ravel()))
+    clear = _clear_batches(tree, [(pts[i], pts[j]) for pts, (i, j, _) in
+                                  zip(local_pts, pairs, strict=True)])
+    walks = {}
+    for e, pts, (i, j, dist), ok in zip(todo, local_pts, pairs, clear, strict=True):
+        graph = coo_matrix((dist[ok], (i[ok], j[ok])), shape=(len(pts), len(pts)))
         d, pred = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
         if not np.isfinite(d[1]):
-            paths.append(None)
             continue
         path = [1]
         while path[-1] != 0:
             path.append(int(pred[path[-1]]))
-        path = np.array(path[::-1])
-        taut, at = [], 0
-        while at < len(path) - 1:
-            later = np.arange(len(path) - 1, at, -1)
-            seen = clear_segments(tree, np.repeat(pts[path[at]][None], len(later), axis=0),
-                                  pts[path[later]])
-            at = int(later[np.argmax(seen)])
-            taut.append(path[at])
-        paths.append(pts[np.array(taut[:-1], dtype=np.int64)])
+        walks[e] = (pts, np.array(path[::-1]))
+    # Pull each path taut: from each kept point, jump to the farthest later point in clear
+    # view. One batch of sight lines per step, over all paths still walking.
+    at = {e: 0 for e in walks}
+    taut: dict = {e: [] for e in walks}
+    while at:
+        order = list(at)
+        later = {e: np.arange(len(walks[e][1]) - 1, at[e], -1) for e in order}
+        seen = _clear_batches(tree, [
+            (np.repeat(walks[e][0][walks[e][1][at[e]]][None], len(later[e]), axis=0),
+             walks[e][0][walks[e][1][later[e]]]) for e in order])
+        for e, view in zip(order, seen, strict=True):
+            at[e] = int(later[e][np.argmax(view)])
+            taut[e].append(walks[e][1][at[e]])
+            if at[e] >= len(walks[e][1]) - 1:
+                del at[e]
+    for e, (pts, _) in walks.items():
+        paths[e] = pts[np.array(taut[e][:-1], dtype=np.int64)]
     return paths
+
+
+def _clear_batches(tree, batches: list[tuple[np.ndarray, np.ndarray]]) -> list[np.ndarray]:
+    """:func:`clear_segments` of several (starts, ends) pairs in one call, split back."""
+    if not batches:
+        return []
+    sizes = [len(s) for s, _ in batches]
+    clear = clear_segments(tree, np.concatenate([s for s, _ in batches]),
+                           np.concatenate([t for _, t in batches]))
+    return np.split(clear, np.cumsum(sizes)[:-1])
 
 
 def _cut_extra_loops(n: int, edges: np.ndarray, candidates: np.ndarray, loops: int) -> np.ndarray:

@@ -265,6 +265,22 @@ def test_an_edge_across_the_hole_is_routed_around_it_through_the_tube():
     assert len(short) == 0 and none is None
 
 
+def test_edges_routed_together_get_the_paths_they_get_alone():
+    from scipy.spatial import cKDTree
+
+    from jaxskel.curve import inside_paths
+
+    g, nodes, edges = _torus_ring([0, 120, 180, 300])
+    v, tree, kd = g.vertices, g.face_tree(), cKDTree(g.vertices)
+    pairs = np.array([[0, 1], [2, 3], [1, 2]])  # two chords across the hole, one in clear view
+    together = inside_paths(nodes, pairs, v, g.inward_normals(), tree, kd)
+    alone = [inside_paths(nodes, pairs[i:i + 1], v, g.inward_normals(), tree, kd)[0]
+             for i in range(3)]
+    assert len(together[0]) >= 1 and len(together[1]) >= 1 and len(together[2]) == 0
+    for a, b in zip(together, alone, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_contain_leaves_no_edge_that_meets_the_surface():
     from jaxskel.curve import clear_segments, contain
 
