@@ -30,7 +30,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from . import constants as C
@@ -59,6 +58,9 @@ def closing_depth(points: np.ndarray, radius: float, lo: np.ndarray, hi: np.ndar
         ``depth(q (m, 3)) -> (m,)`` float64, the distance to the outside E in the points'
         units, trilinear in the grid's values (0 on E).
     """
+    # (Imported here: the mesh path never needs it, and it is 45 ms of every start.)
+    from scipy import ndimage
+
     origin, h, shape = grid_layout(lo, hi, resolution)
     cell = np.clip(np.rint((points - origin) / h).astype(np.int64), 0, np.array(shape) - 1)
     occupied = np.zeros(shape, dtype=bool)
