@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import constants as C
-from .skeleton import Skeleton, trace_segments, unique_edges
+from .skeleton import Skeleton, points_of_nodes, trace_segments, unique_edges
 
 
 class _Graph:
@@ -443,15 +443,6 @@ def segment_skeleton(skel: Skeleton, points: np.ndarray, inside=None,
     return out
 
 
-def _pools(order: np.ndarray, start: np.ndarray, owners: np.ndarray, nodes: np.ndarray):
-    """The points mapped to ``nodes[i]``, for every pair ``i``, as flat (owner, point) arrays
-    in pair order (``order``/``start``: the points sorted by node and each node's range)."""
-    lo, size = start[nodes], start[nodes + 1] - start[nodes]
-    first = np.cumsum(size) - size
-    idx = np.repeat(lo - first, size) + np.arange(int(size.sum()))
-    return np.repeat(owners, size), order[idx]
-
-
 def _weighted_mean(entry: np.ndarray, weight: np.ndarray, off: np.ndarray, n: int):
     """Per entry ``e < n``, the ``weight``-weighted mean of the rows of ``off`` (m, 3) whose
     ``entry`` is ``e`` (0 where the weights sum to 0), and the weight sums (n,)."""
@@ -514,10 +505,10 @@ def recentre(skel: Skeleton, points: np.ndarray, iterations: int = 3,
                 leaf.append(seg[end])
                 toward.append(seg[near])
     prev, mid, nxt = np.concatenate(prev), np.concatenate(mid), np.concatenate(nxt)
-    slab_entry, slab_point = _pools(order, start, np.concatenate(win_owner),
-                                    np.concatenate(win_node))
+    slab_entry, slab_point = points_of_nodes(order, start, np.concatenate(win_node),
+                                             np.concatenate(win_owner))
     leaf, toward = np.asarray(leaf, np.int64), np.asarray(toward, np.int64)
-    own_entry, own_point = _pools(order, start, np.arange(len(leaf)), leaf)
+    own_entry, own_point = points_of_nodes(order, start, leaf)
     slab_size = np.bincount(slab_entry, minlength=len(mid))
     own_size = np.bincount(own_entry, minlength=len(leaf))
     slab_xyz, slab_w = points[slab_point], w_all[slab_point]

@@ -166,6 +166,19 @@ def orient_segments(segments: list[np.ndarray], root: int, k: int):
     return out, parent
 
 
+def points_of_nodes(order: np.ndarray, start: np.ndarray, nodes: np.ndarray,
+                    owners: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The points mapped to each of ``nodes`` (m,), joined in that order: (owner, point) flat
+    arrays, the owner of a point being ``owners[i]`` (default ``i``) for ``nodes[i]``.
+    ``order`` sorts the points by node (a stable argsort of the vertex map) and
+    ``start`` (K + 1,) is each node's first position in it."""
+    nodes = np.asarray(nodes, dtype=np.int64)
+    owners = np.arange(len(nodes)) if owners is None else owners
+    lo, size = start[nodes], start[nodes + 1] - start[nodes]
+    idx = np.repeat(lo - (np.cumsum(size) - size), size) + np.arange(int(size.sum()))
+    return np.repeat(owners, size), order[idx]
+
+
 def segment_coordinates(nodes: np.ndarray, segments: list[np.ndarray], vertex_node: np.ndarray,
                         points: np.ndarray, spacing: float | None = None):
     """Each point's segment and normalised arc-length position ``t ∈ [0, 1]`` along it.
@@ -195,12 +208,10 @@ def segment_coordinates(nodes: np.ndarray, segments: list[np.ndarray], vertex_no
     order = np.argsort(vertex_node, kind="stable")
     vstart = np.searchsorted(vertex_node[order], np.arange(k + 1))
     for s, seg in enumerate(segments):
-        # The points of the segment's nodes: their ranges of the sorted vertex map, joined.
-        members = np.unique(seg)
-        lo, size = vstart[members], vstart[members + 1] - vstart[members]
-        if not size.any():
+        # The points of the segment's nodes.
+        _, vs = points_of_nodes(order, vstart, np.unique(seg))
+        if len(vs) == 0:
             continue
-        vs = order[np.repeat(lo - (np.cumsum(size) - size), size) + np.arange(size.sum())]
         pts = nodes[seg]
         if len(seg) == 1:
             d = np.linalg.norm(points[vs] - pts[0], axis=1)
