@@ -355,18 +355,20 @@ def _face_areas(v: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 
 def _undirected_edges(faces: np.ndarray):
-    """Edges of the faces: ``(keys (E,2), inverse (3F,), opposite (3F,))`` per face corner."""
+    """Edges of the faces: ``keys (E, 2)`` and the edge of each face corner's side,
+    ``inverse (3F,)`` (side ``c`` of face ``f``, from ``faces[f, c]`` to ``faces[f, (c + 1) % 3]``,
+    at ``3f + c``)."""
+    if len(faces) == 0:
+        return np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
     a = faces[:, [0, 1, 2]].ravel()
     b = faces[:, [1, 2, 0]].ravel()
-    o = faces[:, [2, 0, 1]].ravel()
     lo, hi = np.minimum(a, b), np.maximum(a, b)
-    keys, inverse = unique_rows(np.stack([lo, hi], axis=1), return_inverse=True)
-    return keys, inverse, o
+    return unique_rows(np.stack([lo, hi], axis=1), return_inverse=True)
 
 
 def _spurious_faces(v: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Faces holding an edge far longer than the other edges at both of its ends (seed §3.1)."""
-    keys, inverse, _ = _undirected_edges(faces)
+    keys, inverse = _undirected_edges(faces)
     length = np.linalg.norm(v[keys[:, 0]] - v[keys[:, 1]], axis=1)
     loglen = np.log(np.maximum(length, 1e-300))
     n = len(v)
@@ -406,19 +408,19 @@ def _bridges(v: np.ndarray, faces: np.ndarray, keys: np.ndarray) -> tuple[np.nda
 
 
 def neighbourhoods(n: int, faces: np.ndarray, extra_edges: np.ndarray, bias: float,
-                   max_opposites: int | None = MAX_OPPOSITES):
+                   max_opposites: int | None = MAX_OPPOSITES, edges=None):
     """Fixed padded slots over faces plus extra (bridge) edges.
 
     ``max_opposites`` bounds the triangles per edge whose opposite angles count (the first ones
     in face order); ``None`` keeps them all, so that the weights are those of the whole
-    triangle set, whatever order its faces and vertices come in.
+    triangle set, whatever order its faces and vertices come in. ``edges``: the faces'
+    ``(keys, inverse)`` of :func:`_undirected_edges`, where the caller has them already.
 
     Returns
     -------
     ring, ring_mask, ring_bias, corner : see :class:`MeshGraph`.
     """
-    keys, inverse, _ = _undirected_edges(faces) if len(faces) else (
-        np.zeros((0, 2), np.int64), np.zeros(0, np.int64), None)
+    keys, inverse = _undirected_edges(faces) if edges is None else edges
     ne = len(keys)
     # Opposites per undirected edge, ranked within the edge.
     order = np.argsort(inverse, kind="stable")
@@ -540,7 +542,7 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
             vertex_of_input = mapping[vertex_of_input]
     center, scale = centre_and_scale(pos)
     positions = (pos - center) / scale
-    keys, inverse, _ = _undirected_edges(faces_g)
+    keys, inverse = _undirected_edges(faces_g)
     per_edge = np.bincount(inverse, minlength=len(keys))
     directed = unique_rows(faces_g[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2))
     # Closed and consistently oriented: every edge in two faces, every half-edge once.
@@ -555,7 +557,7 @@ def build(vertices: np.ndarray, faces: np.ndarray, *, bridge: bool = True,
     report["bridges"] = len(bridges)
     report["components"] = ncomp
     ring, ring_mask, ring_bias, corner = neighbourhoods(
-        len(positions), faces_g, bridges, C.BRIDGE_WEIGHT
+        len(positions), faces_g, bridges, C.BRIDGE_WEIGHT, edges=(keys, inverse)
     )
     return MeshGraph(
         positions=positions,
