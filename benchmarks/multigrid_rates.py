@@ -83,18 +83,14 @@ def rate(apply_cycle, matvec, b) -> float:
 
 
 def _chebyshev(a, d, lam, r, degree=3, ratio=4.0):
-    lo, hi = lam / ratio, lam
-    theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
-    sigma = theta / delta
-    rho = 1.0 / sigma
+    """The kernel's Jacobi–Chebyshev smoothing from zero (``multigrid._chebyshev``) in scipy,
+    with the kernel's own coefficients."""
+    theta, steps = mg._chebyshev_steps(degree, lam / ratio, lam)
     dx = r / d[:, None] / theta
-    x = dx.copy()
-    res = r.copy()
-    for _ in range(degree - 1):
+    x, res = dx.copy(), r.copy()
+    for old, new in steps:
         res = res - a @ dx
-        rho_new = 1.0 / (2.0 * sigma - rho)
-        dx = rho_new * rho * dx + 2.0 * rho_new / delta * res / d[:, None]
-        rho = rho_new
+        dx = old * dx + new * res / d[:, None]
         x = x + dx
     return x
 
