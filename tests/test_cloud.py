@@ -351,7 +351,7 @@ def test_every_triangle_at_an_edge_counts():
     from jaxskel.meshgraph import _undirected_edges, neighbourhoods, opposites
 
     g = jaxskel.load(shapes.cylinder().scan(1500, noise=0.01, seed=3))
-    _, inverse, _ = _undirected_edges(g.faces)
+    _, inverse = _undirected_edges(g.faces)
     assert np.bincount(inverse).max() > 4  # the case that made the weights follow the order
     relabel = np.random.default_rng(1).permutation(g.n)
     faces = relabel[g.faces][np.random.default_rng(2).permutation(len(g.faces))]
