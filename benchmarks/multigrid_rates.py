@@ -7,10 +7,13 @@ grows: the asymptotic residual reduction per cycle of the stationary iteration
 ``z ← z + B (b − P z)`` on the first outer iteration's ``P`` (with ``W_L`` raised eightfold,
 about the fourth iteration's), for
 
-- ``kernel``: jaxskel's own cycle (``multigrid.vcycle``, as compiled into the contraction);
-- ``SA-V`` and ``SA-W``: a smoothed-aggregation prototype in scipy on the same aggregates
-  (prolongator ``(I − ω D⁻¹P) P_tent``, ``ω = 4/(3 ρ(D⁻¹P))``, the same Jacobi–Chebyshev
-  smoother, V- and W-cycles, no over-correction), which the kernel does not use.
+- ``kernel``: jaxskel's own cycle (``multigrid.vcycle``, as compiled into the contraction), with
+  plain aggregation on every level and with the finest prolongator smoothed
+  (``build_hierarchy(..., smooth=True)``, what the contraction uses from
+  ``contraction.MULTIGRID_SMOOTH_MIN_VERTICES`` on);
+- ``SA-V`` and ``SA-W``: a smoothed-aggregation prototype in scipy on the same aggregates, every
+  level smoothed (prolongator ``(I − ω D⁻¹P) P_tent``, ``ω = 4/(3 ρ(D⁻¹P))``, the same
+  Jacobi–Chebyshev smoother, V- and W-cycles, no over-correction).
 
 Meshes: the camel of ``speed.py``'s ladder at full resolution (5k, 20k, 80k vertices) and
 decimated to 10k as ``skeletonize`` contracts it. Lower is better; a rate that grows with the
@@ -50,11 +53,14 @@ from jaxskel import multigrid as mg  # noqa: E402
 CYCLES = 12  # stationary cycles; the rate is the mean of the last three reductions
 
 
-def operator(graph, boost: float = 8.0):
+def operator(graph, boost: float = 8.0, smooth: bool = False):
     """The first iteration's ``P`` for ``graph`` with ``W_L`` × ``boost``: the kernel's padded
-    neighbourhoods, hierarchy, levels, and the same operator on the real rows as scipy CSR."""
+    neighbourhoods, hierarchy (finest prolongator smoothed or not), levels, and the same
+    operator on the real rows as scipy CSR."""
     p = C.ContractionParams()
-    nb, h, _, n_pad = C._kernel_inputs([graph], p, True)
+    nb, _, _, n_pad = C._kernel_inputs([graph], p, True)
+    h = mg.build_hierarchy(np.asarray(nb.ring), np.asarray(nb.ring_mask), bucket=C.size_bucket,
+                           smooth=smooth)
     x = jnp.asarray(C._scan_inputs(graph, p, n_pad)[0])
     _, state = C._start(x, nb, p)
     w = jnp.maximum(lap.cotangent_weights(x, nb), 0.0)
@@ -232,29 +238,32 @@ def main(argv=None) -> int:
         cases.append((f"camel ×{4 ** step}", v, f, None))
         if step == 1:
             cases.append(("camel ×4 decimated", v, f, jaxskel.constants.SKELETON_MAX_VERTICES))
-    print("| mesh | V | levels | kernel W-cycle | SA-V | SA-W | SA coarse entries per row |")
-    print("|---|---|---|---|---|---|---|")
+    print("| mesh | V | levels | kernel W-cycle | kernel, finest level smoothed | SA-V | SA-W | "
+          "SA coarse entries per row |")
+    print("|---|---|---|---|---|---|---|---|")
     for label, v, f, cap in cases:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             graph = jaxskel.load((v, f), max_vertices=cap)
-        levels, h, a, n_pad = operator(graph)
         n = graph.n
         b = np.random.default_rng(0).normal(size=(n, 3))
-        cyc = jax.jit(lambda r, lv=levels: mg.vcycle(lv, r, degree=3, gamma=2))
+        row = []
+        for smooth in (False, True):
+            levels, h, a, n_pad = operator(graph, smooth=smooth)
+            cyc = jax.jit(lambda r, lv=levels: mg.vcycle(lv, r, degree=3, gamma=2))
 
-        def kernel_cycle(r, cyc=cyc, n=n, n_pad=n_pad):
-            full = np.zeros((n_pad, 3), np.float32)
-            full[:n] = r
-            return np.asarray(cyc(jnp.asarray(full)), np.float64)[:n]
+            def kernel_cycle(r, cyc=cyc, n=n, n_pad=n_pad):
+                full = np.zeros((n_pad, 3), np.float32)
+                full[:n] = r
+                return np.asarray(cyc(jnp.asarray(full)), np.float64)[:n]
 
+            row.append(rate(kernel_cycle, lambda z, a=a: a @ z, b))
         sa = smoothed_levels(a, h, n)
-        row = [rate(kernel_cycle, lambda z, a=a: a @ z, b)]
         row += [rate(lambda r, g=g, sa=sa: smoothed_cycle(sa, 0, r, g), lambda z, a=a: a @ z, b)
                 for g in (1, 2)]
         nnz = "/".join(f"{lv[0].nnz / lv[0].shape[0]:.0f}" for lv in sa)
-        print(f"| {label} | {n} | {len(h.agg) + 1} | {row[0]:.3f} | {row[1]:.3f} | "
-              f"{row[2]:.3f} | {nnz} |", flush=True)
+        print(f"| {label} | {n} | {len(h.agg) + 1} | " + " | ".join(f"{x:.3f}" for x in row)
+              + f" | {nnz} |", flush=True)
         if args.cg and cap is not None:
             decimated = graph
     if args.cg:

@@ -41,6 +41,14 @@ DTYPES = ("float32", "float64")
 #: (Closed meshes of 3k-5k vertices, warm contraction: multigrid 20.0 s in all against 23.1 s,
 #: faster on 9 of 13; 3.6× slower on the anisotropic ``trimesh/torus.STL``.)
 MULTIGRID_MIN_VERTICES = 3000
+#: From this many graph vertices on, the hierarchy's finest level has a smoothed prolongator
+#: (:func:`jaxskel.multigrid.build_hierarchy`, ``smooth``): fewer CG iterations at a higher
+#: cost per cycle, a gain that grows with the mesh. Contraction alone, warm, both hierarchies in
+#: turn in one process: camel ×4 (20k vertices) 2.77 → 2.12 s (CG 170 → 97), ×16 (80k) 36.0 →
+#: 19.3 s (436 → 185), camel ×4 decimated to 15k 3.01 → 2.66 s; the quadruped r88 at 23k
+#: 1.58 / 1.61 s (61 → 39); at 5k-10k vertices even or slower (r44 +11%, r88 at 10k +8%, camel
+#: ×4 at 10k −9%), where the default resolution cap contracts.
+MULTIGRID_SMOOTH_MIN_VERTICES = 15000
 
 
 def _static(default, **kw):
@@ -572,7 +580,8 @@ def _kernel_arrays(graphs, p: ContractionParams, pad: bool):
         return nb, None, closed, n_pad
     nb, closed = arrays[0]
     hierarchy = (mg.build_hierarchy(np.asarray(nb.ring), np.asarray(nb.ring_mask),
-                                    bucket=size_bucket if pad else None)
+                                    bucket=size_bucket if pad else None,
+                                    smooth=n >= MULTIGRID_SMOOTH_MIN_VERTICES)
                  if pre == "multigrid" else None)
     return nb, hierarchy, closed, n_pad
 

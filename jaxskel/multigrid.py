@@ -26,10 +26,23 @@ repeated ``gamma`` times as a stationary iteration (a W-cycle for ``gamma = 2``)
 correction is over-corrected by ``alpha`` (the usual remedy for plain aggregation, whose
 piecewise-constant coarse space underestimates smooth errors' energy). Smoothing is
 Jacobi-preconditioned Chebyshev, the same polynomial before and after the coarse correction.
+
 Measured on cotangent Laplacians with ``c = 10⁻³·mean diagonal`` (condition ~10³), CG reaches
 10⁻⁸ in 13–26 W-cycle iterations from 2.5k to 1M vertices (22 → 26 on torus grids from 10k to
 1M), where the V-cycle's count grows with the number of levels (28 → 44) and Jacobi-CG needs
 100–400.
+
+Optionally (``build_hierarchy(..., smooth=True)``, which the contraction takes from
+``MULTIGRID_SMOOTH_MIN_VERTICES`` vertices on) the finest level's prolongator is smoothed as in
+smoothed aggregation (Vaněk, Mandel & Brezina 1996, "Algebraic multigrid by smoothed
+aggregation for second and fourth order elliptic problems", Computing 56): ``P = (I − ω D⁻¹A) T``
+over the same aggregates, ``ω = 4 / (3 λ)``, and the level below is the Galerkin product
+``Pᵀ A P``, formed in float64 from index arrays fixed on the host (its pattern couples
+aggregates up to three fine edges apart: about 17 entries per row where plain aggregation has
+6-7). That level is visited once per cycle and not over-corrected; the levels below it stay
+plain. The cycle applies ``P`` and ``Pᵀ`` as one product with ``A`` each (``P e = T e −
+ω D⁻¹A T e``, ``Pᵀ r = Tᵀ (r − ω A D⁻¹ r)``), so no entry of ``P`` is stored for it. Fewer CG
+iterations at a higher cost per cycle: a gain from about 15k vertices on (README, *Speed*).
 
 Why the cycle is SPD. Write ``μ(B)`` for the spectrum of ``B A`` at a level. The smoother's error
 propagation ``S = I − q(D⁻¹A)D⁻¹A`` has eigenvalues in ``(−1, 1)``, since the Chebyshev interval
@@ -39,7 +52,9 @@ ends at a Gershgorin bound of ``λ(D⁻¹A)``; ``S`` is A-self-adjoint. The coar
 so ``Π = P C Pᵀ A`` is A-self-adjoint with eigenvalues in ``[0, 1]`` and the error propagation
 ``E = S (I − αΠ) S`` has eigenvalues in ``(1 − α, 1)``: the level's map ``(I − E) A⁻¹`` is SPD
 with ``μ ⊂ (0, α)``, inside ``(0, 2)`` for ``α < 2``. (For ``γ = 1`` any ``α > 0`` gives an SPD
-map; for odd ``γ`` likewise.) In floating point the map is symmetric to rounding.
+map; for odd ``γ`` likewise.) A smoothed finest level is the case ``γ = 1``, ``α = 1`` with the
+level below's ``μ ⊂ (0, α)``: ``Π`` has eigenvalues in ``[0, α)``, and the level's ``μ`` lies in
+``(0, α)`` as well. In floating point the map is symmetric to rounding.
 
 Usage, for an SPD ``matvec`` of ``diag(c) − L(w)`` over neighbourhoods ``nb``::
 
@@ -87,6 +102,9 @@ COARSEST_MAX = 4096
 #: a decimated mesh has a few of 12-16, and a table as wide as the largest degree spent 60% of
 #: every product on padding (decimated camel, 10k vertices: mean degree 5.9, table width 16).
 TABLE_WIDTH = 8
+#: Table width of the levels below a smoothed prolongator, whose operators couple more
+#: aggregates: about 17 entries per row on level 1 of the decimated camel (10k vertices).
+SMOOTHED_TABLE_WIDTH = 24
 #: Lower end of the interval on which :func:`jaxskel.contraction.step` accelerates its cycles by
 #: Chebyshev (:func:`apply_inverse`). One W-cycle maps the contraction's ``P`` onto about
 #: ``[0.27, 1.48]`` (Lanczos, camel ×4 and the quadruped r88 decimated to 10k vertices), but the
@@ -97,6 +115,51 @@ CHEBYSHEV_LOW = 0.2
 #: Relative shift added to the coarsest diagonal before inverting it, so that a component with
 #: ``c = 0`` (singular Laplacian block) still gives a finite inverse.
 COARSEST_SHIFT = 1e-12
+
+
+class Prolongator(NamedTuple):
+    """Index arrays of the finest level's smoothed prolongator ``P = (I − ω D⁻¹A) T`` (``T``
+    the aggregates' piecewise-constant one), of ``B = A P`` and of the Galerkin product
+    ``Pᵀ B`` (a pytree; :func:`build_hierarchy` with ``smooth=True``). ``K``, ``K_B``, ``T_B``
+    and ``T_C`` count entries and product terms, padded when the hierarchy is bucketed; padding
+    entries hold zero values and padding terms add into a dropped slot (index ``K``, ``K_B`` or
+    ``n_1 + E_1``).
+
+    Attributes
+    ----------
+    row, col : (K,) int32
+        Fine row and aggregate of each entry of ``P``, sorted by (row, col): the aggregates of
+        a node and of its neighbours.
+    self_entry : (n_0,) int32
+        Entry ``(i, agg_i)`` of each node.
+    dir_row, dir_edge, dir_entry : (2 E_0',) int32
+        Each level-0 edge in both directions: its row ``i``, the edge, and the entry
+        ``(i, agg_j)`` of ``P`` that its weight smooths into.
+    b_row : (K_B,) int32
+        Row of each entry of ``B`` (the pattern of ``A P``).
+    b_of_entry : (K,) int32
+        Entry of ``B`` that the diagonal term ``d_i P_iJ`` of each entry adds to.
+    b_term, b_edge, b_p : (T_B,) int32
+        Off-diagonal terms of ``B``: ``B[b_term] −= a[b_edge] · P[b_p]``.
+    c_p, c_b, c_target : (T_C,) int32
+        Terms of ``Pᵀ B`` with ``I ≤ J``: ``P[c_p] · B[c_b]`` adds to diagonal ``I`` (target
+        ``I``) or to level-1 edge ``e`` (target ``n_1 + e``).
+    """
+
+    row: jax.Array
+    col: jax.Array
+    self_entry: jax.Array
+    dir_row: jax.Array
+    dir_edge: jax.Array
+    dir_entry: jax.Array
+    b_row: jax.Array
+    b_of_entry: jax.Array
+    b_term: jax.Array
+    b_edge: jax.Array
+    b_p: jax.Array
+    c_p: jax.Array
+    c_b: jax.Array
+    c_target: jax.Array
 
 
 class Hierarchy(NamedTuple):
@@ -112,11 +175,12 @@ class Hierarchy(NamedTuple):
         Level-0 edge of each input slot (row-major over ``ring``); ``E_0`` for padded and
         self slots.
     edges : tuple of (E_l, 2) int32, levels 0..L
-        Undirected edges ``(u, v)``, ``u < v``, each once.
+        Undirected edges ``(u, v)``, ``u < v``, each once: the pattern of each level's
+        operator (below a smoothed level wider than the aggregates' graph the matching saw).
     nbr, nbr_edge : tuples of (n_l, R_l) int32, levels 0..L
         Padded neighbour table of each level (its first ``R_l ≤ TABLE_WIDTH`` neighbours per
-        node) and the edge of each entry; padding points at the row itself with edge ``E_l``
-        (an appended zero weight).
+        node, ``SMOOTHED_TABLE_WIDTH`` below a smoothed level) and the edge of each entry;
+        padding points at the row itself with edge ``E_l`` (an appended zero weight).
     over_row, over_nbr, over_edge : tuples of (m_l,) int32, levels 0..L
         The neighbours beyond a node's first ``R_l``, as (node, neighbour, edge) sorted by
         node; padding entries are ``(0, 0, E_l)``.
@@ -125,7 +189,10 @@ class Hierarchy(NamedTuple):
     members : tuple of (n_{l+1}, m_l) int32, levels 0..L−1
         Nodes of each aggregate, padded with ``n_l`` (an appended zero row).
     edge_coarse : tuple of (E_l,) int32, levels 0..L−1
-        Edge of level l+1 each edge adds to; ``E_{l+1}`` when both ends share an aggregate.
+        Edge of level l+1 each edge adds to; ``E_{l+1}`` when both ends share an aggregate
+        (and for every edge of a smoothed level 0, whose product ``smooth`` describes).
+    smooth : Prolongator or None
+        The finest level's smoothed prolongator (``build_hierarchy(..., smooth=True)``).
     """
 
     slot_edge: jax.Array
@@ -138,6 +205,7 @@ class Hierarchy(NamedTuple):
     agg: tuple
     members: tuple
     edge_coarse: tuple
+    smooth: Prolongator | None = None
 
 
 class Levels(NamedTuple):
@@ -161,6 +229,9 @@ class Levels(NamedTuple):
         that each product with a level's operator gathers only the vector).
     over : tuple of (m_l,) float
         Weight of each overflow entry (through ``over_edge``).
+    omega : () float
+        Damping ``ω`` of the smoothed prolongator (:func:`_omega` of ``lam[0]``; unused
+        without one).
     """
 
     hierarchy: Hierarchy
@@ -171,6 +242,7 @@ class Levels(NamedTuple):
     coarse_inverse: jax.Array
     table: tuple
     over: tuple
+    omega: jax.Array | None = None
 
 
 # --- host: graph coarsening ----------------------------------------------------------------------
@@ -259,9 +331,10 @@ def _coarsen(n: int, edges: np.ndarray, strength: np.ndarray, seed: int):
     return agg, nc, ce, cm, emap
 
 
-def _table(n: int, edges: np.ndarray, dummy: int, width=None, overflow=None):
+def _table(n: int, edges: np.ndarray, dummy: int, width=None, overflow=None,
+           cap: int = TABLE_WIDTH):
     """Padded neighbour table ``(n, R)`` and edge index of each entry (padding: own row, dummy),
-    and the entries beyond ``TABLE_WIDTH`` as (row, neighbour, edge) arrays sorted by row.
+    and the entries beyond ``cap`` as (row, neighbour, edge) arrays sorted by row.
     ``width`` rounds ``R`` up (``None``: exact); ``overflow`` rounds the overflow count up
     (padding: ``(0, 0, dummy)``)."""
     E = len(edges)
@@ -272,7 +345,7 @@ def _table(n: int, edges: np.ndarray, dummy: int, width=None, overflow=None):
     u, v, e = u[order], v[order], e[order]
     deg = np.bincount(u, minlength=n)
     R = max(int(deg.max()) if n else 1, 1)
-    R = min(R if width is None else width(R), TABLE_WIDTH)
+    R = min(R if width is None else width(R), cap)
     start = np.concatenate([[0], np.cumsum(deg)[:-1]])
     pos = np.arange(len(u)) - start[u]
     main = pos < R
@@ -301,9 +374,68 @@ def _members(agg: np.ndarray, nc: int, rows: int, dummy: int, width=None) -> np.
     return out
 
 
+def _expand(starts: np.ndarray, counts: np.ndarray):
+    """For each ``k``, the indices ``starts[k] .. starts[k] + counts[k] − 1``: (owner, index)."""
+    owner = np.repeat(np.arange(len(counts)), counts)
+    first = np.cumsum(counts) - counts
+    return owner, starts[owner] + np.arange(int(counts.sum())) - first[owner]
+
+
+def _sorted_unique(keys: np.ndarray) -> np.ndarray:
+    """``np.unique`` of int64 keys by one sort (numpy's own took 0.4 s for 2M keys, hashing)."""
+    k = np.sort(keys)
+    return k[np.r_[True, k[1:] != k[:-1]]] if len(k) else k
+
+
+def _smoothed(n: int, edges: np.ndarray, agg: np.ndarray, nc: int):
+    """Host: the patterns of the smoothed prolongator of a level (graph ``edges``, aggregates
+    ``agg`` of ``nc`` coarse nodes), of ``B = A P`` and of ``Pᵀ B``: a dict of the
+    :class:`Prolongator` arrays (unpadded; ``c_target`` offsets edges by ``nc``) and the coarse
+    operator's edges ``(E_1, 2)``."""
+    E = len(edges)
+    du = np.concatenate([edges[:, 0], edges[:, 1]])
+    dv = np.concatenate([edges[:, 1], edges[:, 0]])
+    de = np.concatenate([np.arange(E), np.arange(E)])
+    own = np.arange(n, dtype=np.int64) * nc + agg
+    pk = _sorted_unique(np.concatenate([own, du * nc + agg[dv]]))
+    row, col = pk // nc, pk % nc
+    plen = np.bincount(row, minlength=n)
+    pstart = np.cumsum(plen) - plen
+    # B = A P: row i gathers the rows of P of its neighbours (off-diagonal terms) and its own.
+    t_dir, t_p = _expand(pstart[dv], plen[dv])
+    b_keys = du[t_dir] * nc + col[t_p]
+    bk = _sorted_unique(np.concatenate([pk, b_keys]))
+    brow, bcol = bk // nc, bk % nc
+    blen = np.bincount(brow, minlength=n)
+    bstart = np.cumsum(blen) - blen
+    # Pᵀ B: entry (i, I) of P meets entry (i, J) of B; the upper triangle I ≤ J only.
+    c_p, c_b = _expand(bstart[row], blen[row])
+    ci, cj = col[c_p], bcol[c_b]
+    upper = ci <= cj
+    c_p, c_b, ci, cj = c_p[upper], c_b[upper], ci[upper], cj[upper]
+    off = ci < cj
+    coarse_edges, inv = _unique_edges(ci[off], cj[off], nc)
+    target = ci.copy()
+    target[off] = nc + inv
+    return dict(row=row, col=col, self_entry=np.searchsorted(pk, own), dir_row=du,
+                dir_edge=de, dir_entry=np.searchsorted(pk, du * nc + agg[dv]), b_row=brow,
+                b_of_entry=np.searchsorted(bk, pk), b_term=np.searchsorted(bk, b_keys),
+                b_edge=de[t_dir], b_p=t_p, c_p=c_p, c_b=c_b, c_target=target), coarse_edges
+
+
+def _aggregate_pattern(edges: np.ndarray, agg: np.ndarray, nc: int):
+    """The edges of the aggregated operator of a level's edges, and each edge's coarse edge
+    (−1 inside an aggregate)."""
+    a, b = agg[edges[:, 0]], agg[edges[:, 1]]
+    keep = a != b
+    coarse, inv = _unique_edges(a[keep], b[keep], nc)
+    emap = np.full(len(edges), -1, np.int64)
+    emap[keep] = inv
+    return coarse, emap
+
+
 def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = COARSEST,
-                    max_levels: int = 12,
-                    bucket=None) -> Hierarchy:
+                    max_levels: int = 12, bucket=None, smooth: bool = False) -> Hierarchy:
     """Host: coarsen the graph of a neighbourhood table into a fixed aggregation hierarchy.
 
     Parameters
@@ -327,6 +459,9 @@ def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = COARSEST,
         ``n`` alone where the coarsening allows (``⌈log₄(n / coarsest)⌉``), so that meshes of
         similar size share one compilation. Padded coarse nodes and edges are inert (no members,
         zero weights); the cycle on the input's rows is unchanged.
+    smooth : bool
+        Smooth the finest level's prolongator (:class:`Prolongator`; the levels below keep
+        plain aggregation). False: plain aggregation throughout.
 
     Returns
     -------
@@ -394,7 +529,19 @@ def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = COARSEST,
         raise InputError(f"multigrid.build_hierarchy: {len(aggs)} levels leave {nl} nodes, more "
                          f"than the coarsest dense solve allows ({COARSEST_MAX}); raise "
                          "max_levels or lower coarsest.")
-    return _package(slot_edge, sizes, all_edges, aggs, emaps, bucket)
+    prolong = None
+    if smooth and aggs:
+        # The operators below the smoothed level are wider than the aggregates' graphs: level 1
+        # couples aggregates up to three fine edges apart, and each plain level below couples
+        # the aggregates of its operator's pattern. The matching above still saw the
+        # aggregates' graphs.
+        prolong, pattern = _smoothed(n, edges, aggs[0], sizes[1])
+        all_edges, emaps = [edges, pattern], [np.full(len(edges), -1, np.int64)]
+        for lvl in range(1, len(aggs)):
+            pattern, emap = _aggregate_pattern(pattern, aggs[lvl], sizes[lvl + 1])
+            all_edges.append(pattern)
+            emaps.append(emap)
+    return _package(slot_edge, sizes, all_edges, aggs, emaps, bucket, prolong)
 
 
 def _round_up(step: int):
@@ -404,7 +551,7 @@ def _round_up(step: int):
     return up
 
 
-def _package(slot_edge, sizes, all_edges, aggs, emaps, bucket) -> Hierarchy:
+def _package(slot_edge, sizes, all_edges, aggs, emaps, bucket, prolong=None) -> Hierarchy:
     """The :class:`Hierarchy` arrays, padded to ``bucket`` sizes when given."""
     n_lev = len(sizes)
     if bucket is None:
@@ -430,8 +577,9 @@ def _package(slot_edge, sizes, all_edges, aggs, emaps, bucket) -> Hierarchy:
         out[: len(a)] = a
         return out
 
+    caps = [TABLE_WIDTH] + [TABLE_WIDTH if prolong is None else SMOOTHED_TABLE_WIDTH] * (n_lev - 1)
     tables = [_table(n_pad[i], e, e_pad[i], widths[i], None if bucket is None else
-                     lambda m: bucket(max(m, 1))) for i, e in enumerate(all_edges)]
+                     lambda m: bucket(max(m, 1)), caps[i]) for i, e in enumerate(all_edges)]
     # Padded nodes of a level join coarse node 0 (they hold zeros, and are left out of members).
     agg = [pad_rows(a, n_pad[i], 0) for i, a in enumerate(aggs)]
     members = [_members(a, sizes[i + 1], n_pad[i + 1], n_pad[i], widths[i + 1])
@@ -450,7 +598,38 @@ def _package(slot_edge, sizes, all_edges, aggs, emaps, bucket) -> Hierarchy:
         agg=tuple(i32(a) for a in agg),
         members=tuple(i32(m) for m in members),
         edge_coarse=tuple(i32(c) for c in coarse),
+        smooth=None if prolong is None else _package_prolongator(prolong, sizes, n_pad, e_pad,
+                                                                 bucket),
     )
+
+
+def _package_prolongator(s: dict, sizes, n_pad, e_pad, bucket) -> Prolongator:
+    """:class:`Prolongator` of :func:`_smoothed`'s arrays, padded to ``bucket`` sizes when given
+    (padding entries on the last row)."""
+    up = (lambda k: k) if bucket is None else (lambda k: max(int(bucket(max(k, 1))), k))
+    k, k_b = len(s["row"]), len(s["b_row"])
+    kp, kbp = up(k), up(k_b)
+    drop_c = n_pad[1] + e_pad[1]
+
+    def pad(a, size, fill):
+        out = np.full(size, fill, np.int64)
+        out[: len(a)] = a
+        return np.asarray(out, np.int32)
+
+    target = np.where(s["c_target"] < sizes[1], s["c_target"],
+                      s["c_target"] - sizes[1] + n_pad[1])
+    # Directed edges: both directions of level 0's padded edge list, a size set by the padded
+    # node count and table width; the other counts are bucketed.
+    n_dir = 2 * e_pad[0] if bucket is not None else len(s["dir_row"])
+    n_b, n_c = up(len(s["b_term"])), up(len(s["c_p"]))
+    return Prolongator(
+        row=pad(s["row"], kp, n_pad[0] - 1), col=pad(s["col"], kp, 0),
+        self_entry=pad(s["self_entry"], n_pad[0], kp),
+        dir_row=pad(s["dir_row"], n_dir, 0), dir_edge=pad(s["dir_edge"], n_dir, e_pad[0]),
+        dir_entry=pad(s["dir_entry"], n_dir, kp), b_row=pad(s["b_row"], kbp, n_pad[0] - 1),
+        b_of_entry=pad(s["b_of_entry"], kp, kbp), b_term=pad(s["b_term"], n_b, kbp),
+        b_edge=pad(s["b_edge"], n_b, e_pad[0]), b_p=pad(s["b_p"], n_b, 0),
+        c_p=pad(s["c_p"], n_c, 0), c_b=pad(s["c_b"], n_c, 0), c_target=pad(target, n_c, drop_c))
 
 
 def _sweep_inverse(a: jax.Array) -> jax.Array:
@@ -520,13 +699,17 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
     [[2.0, 1.0], [1.0, 2.0]]
     """
     dtype = jnp.result_type(w.dtype, c.dtype, jnp.float32)
+    # The smoothed Galerkin product sums terms of both signs, which cancel down to the mass
+    # (c ≈ 10⁻⁵ of the diagonal in late contraction iterations): it runs in float64, and the
+    # levels are cast to the cycle's type at the end.
+    work = jnp.float64 if h.smooth is not None else dtype
     n_lev = len(h.edges)
-    a = 0.5 * jax.ops.segment_sum(w.reshape(-1).astype(dtype), h.slot_edge,
+    a = 0.5 * jax.ops.segment_sum(w.reshape(-1).astype(work), h.slot_edge,
                                   num_segments=h.edges[0].shape[0] + 1)[:-1]
-    cl = c.astype(dtype)
+    cl = c.astype(work)
     weights, diags, invs, lams, tables, overs = [], [], [], [], [], []
     for lvl in range(n_lev):
-        a_ext = jnp.concatenate([a, jnp.zeros((1,), dtype)])
+        a_ext = jnp.concatenate([a, jnp.zeros((1,), work)])
         tab = a_ext[h.nbr_edge[lvl]]
         over = a_ext[h.over_edge[lvl]]
         tables.append(tab)
@@ -538,12 +721,19 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
         weights.append(a_ext)
         diags.append(d)
         invs.append(inv)
-        # ρ(D⁻¹A) ≤ ‖D⁻¹A‖_∞ = 1 + max_i deg_i / d_i ≤ 2 (rows of D⁻¹A: 1 and −w/d_i).
+        # ρ(D⁻¹A) ≤ ‖D⁻¹A‖_∞ = 1 + max_i Σ_j |w_ij| / d_i, ≤ 2 for the non-negative weights of
+        # a plain hierarchy; the Galerkin product of a smoothed one has weights of both signs.
+        if h.smooth is not None:
+            deg = jnp.sum(jnp.abs(tab), axis=1) + _overflow_sum(h, lvl, jnp.abs(over))
         lams.append(1.0 + jnp.max(deg * inv))
         if lvl + 1 < n_lev:
-            ne = h.edges[lvl + 1].shape[0]
-            a = jax.ops.segment_sum(a, h.edge_coarse[lvl], num_segments=ne + 1)[:-1]
-            cl = jax.ops.segment_sum(cl, h.agg[lvl], num_segments=h.nbr[lvl + 1].shape[0])
+            n1, ne = h.nbr[lvl + 1].shape[0], h.edges[lvl + 1].shape[0]
+            if lvl == 0 and h.smooth is not None:
+                a, cl = _smoothed_galerkin(h.smooth, a_ext, d, inv, _omega(lams[0]), n1,
+                                           h.edges[1])
+            else:
+                a = jax.ops.segment_sum(a, h.edge_coarse[lvl], num_segments=ne + 1)[:-1]
+                cl = jax.ops.segment_sum(cl, h.agg[lvl], num_segments=n1)
     # Coarsest: dense, shifted slightly so that a singular block (c = 0) stays invertible.
     d = diags[-1]
     e = h.edges[-1]
@@ -552,10 +742,41 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
     dense = jnp.diag(dd)
     we = weights[-1][:-1]
     dense = dense.at[e[:, 0], e[:, 1]].add(-we).at[e[:, 1], e[:, 0]].add(-we)
-    inv_c = _spd_inverse(dense)
+    inv_c = _spd_inverse(dense.astype(dtype))
     inv_c = 0.5 * (inv_c + inv_c.T)
-    return Levels(h, tuple(weights), tuple(diags), tuple(invs), tuple(lams), inv_c, tuple(tables),
-                  tuple(overs))
+
+    def cast(xs):
+        return tuple(x.astype(dtype) for x in xs)
+
+    return Levels(h, cast(weights), cast(diags), cast(invs), cast(lams), inv_c, cast(tables),
+                  cast(overs), _omega(lams[0]).astype(dtype))
+
+
+def _omega(lam):
+    """Damping of the smoothed prolongator: ``4 / (3 λ)`` for ``λ`` a bound of ``ρ(D⁻¹A)``,
+    the usual choice of smoothed aggregation (Vaněk, Mandel & Brezina 1996)."""
+    return 4.0 / (3.0 * lam)
+
+
+def _smoothed_galerkin(s: Prolongator, a_ext, d, inv_diag, omega, n1: int, edges1):
+    """The level-1 operator ``Pᵀ A P`` for ``P = (I − ω D⁻¹A) T``, the level-0 weights
+    ``a_ext`` (E_0 + 1,) and diagonal ``d`` (n_0,): as edge weights (minus its off-diagonal,
+    E_1,) and row sums (n_1,), the form the plain levels below take."""
+    k, k_b = s.row.shape[0], s.b_row.shape[0]
+    # P_iJ = (1 − ω)[agg_i = J] + ω Σ_{j ~ i, agg_j = J} a_ij / d_i.
+    p = jax.ops.segment_sum(omega * a_ext[s.dir_edge] * inv_diag[s.dir_row], s.dir_entry,
+                            num_segments=k + 1)
+    p = p.at[s.self_entry].add(1.0 - omega)[:-1]
+    # B = A P: d_i P_iJ − Σ_{j ~ i} a_ij P_jJ.
+    b = jax.ops.segment_sum(jnp.concatenate([d[s.row] * p, -a_ext[s.b_edge] * p[s.b_p]]),
+                            jnp.concatenate([s.b_of_entry, s.b_term]), num_segments=k_b + 1)
+    ne = edges1.shape[0]
+    pab = jax.ops.segment_sum(p[s.c_p] * b[s.c_b], s.c_target, num_segments=n1 + ne + 1)
+    a1 = -pab[n1:n1 + ne]
+    rowsum = pab[:n1] - jax.ops.segment_sum(jnp.concatenate([a1, a1]),
+                                            jnp.concatenate([edges1[:, 0], edges1[:, 1]]),
+                                            num_segments=n1)
+    return a1, rowsum
 
 
 # --- jit: the cycle ------------------------------------------------------------------------------
@@ -613,10 +834,15 @@ def _cycle(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float, ga
     if lvl == len(h.agg):
         return levels.coarse_inverse @ r
     x, res = _chebyshev(levels, lvl, r, degree, ratio)
-    # Restriction Pᵀ: sum over each aggregate. Padded coarse nodes' rows of the operator are
+    smoothed = lvl == 0 and h.smooth is not None
+    if smoothed:  # Pᵀ = Tᵀ (I − ω A D⁻¹): one more product, then the aggregates' sums
+        res = res - levels.omega * level_matvec(levels, 0, levels.inv_diag[0][:, None] * res)
+    # Restriction Tᵀ: sum over each aggregate. Padded coarse nodes' rows of the operator are
     # zero, so the residual is zero there and their join to node 0 adds nothing.
     rc = jax.ops.segment_sum(res, h.agg[lvl], num_segments=h.nbr[lvl + 1].shape[0])
-    if gamma == 1 or lvl + 1 == len(h.agg):
+    # A smoothed level is visited once (a V-cycle there) and not over-corrected: its coarse
+    # space already holds the smooth errors' energy that plain aggregation underestimates.
+    if gamma == 1 or smoothed or lvl + 1 == len(h.agg):
         ec = _cycle(levels, lvl + 1, rc, degree, ratio, gamma, alpha)
     else:
         # Stationary repetitions from zero; one loop body keeps the trace linear in the depth
@@ -625,7 +851,11 @@ def _cycle(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float, ga
             return e + _cycle(levels, lvl + 1, rc - level_matvec(levels, lvl + 1, e), degree,
                               ratio, gamma, alpha)
         ec = jax.lax.fori_loop(0, gamma, again, jnp.zeros_like(rc))
-    x = x + alpha * ec[h.agg[lvl]]
+    e = ec[h.agg[lvl]]
+    if smoothed:  # P = (I − ω D⁻¹A) T
+        x = x + e - levels.omega * levels.inv_diag[0][:, None] * level_matvec(levels, 0, e)
+    else:
+        x = x + alpha * e
     res = r - level_matvec(levels, lvl, x)
     dx, _ = _chebyshev(levels, lvl, res, degree, ratio, residual=False)
     return x + dx

@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 import jaxskel
-from jaxskel import ContractionParams, ContractionWarning, shapes
+from jaxskel import ContractionParams, ContractionWarning, contraction, shapes
 from jaxskel.contraction import REASONS, size_bucket
 
 from .conftest import figure
@@ -128,7 +128,7 @@ def test_gradient_with_respect_to_parameters_is_finite(preconditioner):
     np.testing.assert_allclose(float(grad), float(fd), rtol=1e-3)
 
 
-def test_preconditioners_agree():
+def test_preconditioners_agree(monkeypatch):
     g = jaxskel.load(trimesh.creation.icosphere(subdivisions=3))
     p = ContractionParams(max_iterations=3, cg_tol=1e-11, cg_max_iterations=1000,
                           preconditioner="multigrid", dtype="float64")
@@ -137,9 +137,12 @@ def test_preconditioners_agree():
         a = jaxskel.contract(g, p)
         b = jaxskel.contract(g, p.replace(preconditioner="jacobi"))
         c = jaxskel.contract(g, p.replace(multigrid_cycles=1, multigrid_gamma=1))
-    np.testing.assert_allclose(np.asarray(a.normalised), np.asarray(b.normalised), atol=1e-7)
-    np.testing.assert_allclose(np.asarray(c.normalised), np.asarray(b.normalised), atol=1e-7)
-    for r in (a, b, c):
+        monkeypatch.setattr(contraction, "MULTIGRID_SMOOTH_MIN_VERTICES", 0)
+        s = jaxskel.contract(g, p)
+    assert int(np.sum(s.history.cg_iterations)) < int(np.sum(a.history.cg_iterations))
+    for r in (a, c, s):
+        np.testing.assert_allclose(np.asarray(r.normalised), np.asarray(b.normalised), atol=1e-7)
+    for r in (a, b, c, s):
         assert np.all(np.asarray(r.history.cg_residual)[np.asarray(r.history.active)] <= 1e-11)
 
 

@@ -27,26 +27,33 @@ class Case:
     """A mesh graph with its neighbourhoods, cotangent weights and hierarchy. ``padded``: rows
     and slots padded, and the hierarchy bucketed, as the contraction pads them."""
 
-    def __init__(self, mesh, padded=False):
+    def __init__(self, mesh, padded=False, smooth=False):
         g = self.graph = jaxskel.load(mesh)
         self.n = size_bucket(g.n) if padded else g.n
         self.nb = lap.from_graph(g, self.n, max(8, g.ring.shape[1]) if padded else None)
         self.w = _weights(jnp.zeros((self.n, 3)).at[: g.n].set(g.positions), self.nb)
         self.h = mg.build_hierarchy(self.nb.ring, self.nb.ring_mask, coarsest=COARSEST,
-                                    bucket=size_bucket if padded else None)
+                                    bucket=size_bucket if padded else None, smooth=smooth)
         self.mean_diag = float(jnp.mean(jnp.sum(self.w[: g.n], axis=1)))
+
+
+#: Test meshes: constructor and whether rows, slots and the hierarchy are padded.
+_MESHES = {
+    "ico4": (lambda: trimesh.creation.icosphere(subdivisions=4), True),  # 2562 in 3072 rows
+    "ico6": (lambda: trimesh.creation.icosphere(subdivisions=6), False),
+    # two cap centres of degree 40: table entries overflow on every level
+    "fan": (lambda: trimesh.creation.cylinder(1.0, 3.0, sections=40).subdivide(), True),
+    "torus": (lambda: trimesh.creation.torus(1.0, 0.3, major_sections=64, minor_sections=32),
+              False),
+}
 
 
 @functools.cache
 def case(name: str) -> Case:
-    if name == "ico4":  # 2562 vertices in 3072 rows: 510 isolated padding rows
-        return Case(trimesh.creation.icosphere(subdivisions=4), padded=True)
-    if name == "ico6":
-        return Case(trimesh.creation.icosphere(subdivisions=6))
-    if name == "fan":  # two cap centres of degree 40: table entries overflow on every level
-        return Case(trimesh.creation.cylinder(1.0, 3.0, sections=40).subdivide(), padded=True)
-    assert name == "torus"
-    return Case(trimesh.creation.torus(1.0, 0.3, major_sections=64, minor_sections=32))
+    """``name``, or ``name+smooth`` for the same mesh with its finest prolongator smoothed."""
+    base, _, smooth = name.partition("+")
+    make, padded = _MESHES[base]
+    return Case(make(), padded=padded, smooth=smooth == "smooth")
 
 
 def _matvec(w, nb, c):
@@ -117,16 +124,19 @@ def _entries(h: mg.Hierarchy, lvl: int):
             np.r_[nbr[i, k], np.asarray(h.over_nbr[lvl])[real]], np.r_[ne[i, k], oe[real]])
 
 
-@pytest.mark.parametrize("name", ["ico4", "torus", "fan"])
+@pytest.mark.parametrize("name", ["ico4", "torus", "fan", "ico4+smooth", "fan+smooth"])
 def test_hierarchy_is_consistent(name):
     h = case(name).h
+    smooth = h.smooth is not None
+    assert smooth == name.endswith("+smooth")
     n_levels = len(h.agg)
-    assert n_levels >= (1 if name == "fan" else 2) and h.nbr[-1].shape[0] <= COARSEST
+    assert n_levels >= (1 if name.startswith("fan") else 2) and h.nbr[-1].shape[0] <= COARSEST
     live = np.ones(h.nbr[0].shape[0], bool)  # nodes that stand for input rows
     for lvl in range(n_levels + 1):
         # table and overflow list every edge once in each direction; padding edges are inert
         e = np.asarray(h.edges[lvl])
-        assert h.nbr[lvl].shape[1] <= mg.TABLE_WIDTH
+        assert h.nbr[lvl].shape[1] <= (mg.SMOOTHED_TABLE_WIDTH if smooth and lvl else
+                                       mg.TABLE_WIDTH)
         i, j, ne = _entries(h, lvl)
         used = np.unique(ne)
         assert np.all(e[used, 0] < e[used, 1])
@@ -146,9 +156,13 @@ def test_hierarchy_is_consistent(name):
         live_c = np.zeros(nc, bool)
         live_c[i] = True
         assert live.sum() >= 3 * live_c.sum(), "coarsening factor below 3"
-        # each fine edge lands on the coarse edge joining its ends' aggregates, or inside one
         em = np.asarray(h.edge_coarse[lvl])
         ce = np.asarray(h.edges[lvl + 1])
+        if smooth and lvl == 0:
+            assert np.all(em == len(ce))  # the smoothed product replaces the edge map
+            live = live_c
+            continue
+        # each fine edge lands on the coarse edge joining its ends' aggregates, or inside one
         fe = e[used]
         ends, emu = np.sort(agg[fe], axis=1), em[used]
         inside = emu == len(ce)
@@ -158,23 +172,55 @@ def test_hierarchy_is_consistent(name):
         live = live_c
 
 
+@pytest.mark.parametrize("name", ["ico4", "fan"])
+def test_smoothed_prolongator_has_the_pattern_of_its_product(name):
+    # Unbucketed, so that every entry is real: each node's row of P holds its own aggregate and
+    # its neighbours', and level 1's edges are the off-diagonal pattern of Pᵀ A P.
+    nb = case(name).nb
+    h = mg.build_hierarchy(nb.ring, nb.ring_mask, coarsest=COARSEST, smooth=True)
+    s, agg, edges = h.smooth, np.asarray(h.agg[0]), np.asarray(h.edges[0])
+    n, nc = len(agg), h.nbr[1].shape[0]
+    row, col = np.asarray(s.row), np.asarray(s.col)
+    assert np.all(np.diff(row) >= 0)
+    pairs = {(i, agg[i]) for i in range(n)}
+    pairs |= {(i, agg[j]) for u, v in edges for i, j in ((u, v), (v, u))}
+    assert pairs == set(zip(row.tolist(), col.tolist(), strict=True)) and len(row) == len(pairs)
+    np.testing.assert_array_equal(row[np.asarray(s.self_entry)], np.arange(n))
+    np.testing.assert_array_equal(col[np.asarray(s.self_entry)], agg)
+    a = sp.coo_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]],
+                                                  np.r_[edges[:, 1], edges[:, 0]])),
+                      shape=(n, n)) + sp.eye(n)
+    p = sp.coo_matrix((np.ones(len(row)), (row, col)), shape=(n, nc))
+    pat = sp.triu((p.T @ a @ p).tocsr(), 1).tocoo()
+    coarse = np.asarray(h.edges[1])
+    assert set(map(tuple, coarse.tolist())) == set(zip(pat.row.tolist(), pat.col.tolist(),
+                                                       strict=True))
+    assert len(coarse) == pat.nnz > 2 * len(_aggregate_edges(edges, agg))
+
+
+def _aggregate_edges(edges, agg):
+    a, b = np.sort(agg[edges], axis=1).T
+    return np.unique(np.c_[a, b][a != b], axis=0)
+
+
 def test_hierarchy_is_deterministic():
     cs = case("torus")
     g = cs.graph
-    for weights in (None, np.asarray(cs.w)):
-        a = mg.build_hierarchy(g.ring, g.ring_mask, weights)
-        b = mg.build_hierarchy(g.ring.copy(), g.ring_mask.copy(), weights)
+    for weights, smooth in ((None, False), (np.asarray(cs.w), False), (None, True)):
+        a = mg.build_hierarchy(g.ring, g.ring_mask, weights, smooth=smooth)
+        b = mg.build_hierarchy(g.ring.copy(), g.ring_mask.copy(), weights, smooth=smooth)
         la, lb = jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)
         assert len(la) == len(lb)
         for x, y in zip(la, lb, strict=True):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-def test_bucketed_hierarchies_share_shapes():
+@pytest.mark.parametrize("smooth", [False, True])
+def test_bucketed_hierarchies_share_shapes(smooth):
     # Two meshes in one size bucket (2562 and 2816 vertices, both valence 6) compile once.
-    h = case("ico4").h
+    h = case("ico4+smooth" if smooth else "ico4").h
     other = Case(trimesh.creation.torus(1.0, 0.3, major_sections=64, minor_sections=44),
-                 padded=True)
+                 padded=True, smooth=smooth)
     assert case("ico4").n == other.n == 3072
     shapes = [[a.shape for a in jax.tree_util.tree_leaves(t)] for t in (h, other.h)]
     assert shapes[0] == shapes[1]
@@ -196,7 +242,7 @@ def test_bad_input_raises():
 
 
 # --- jit: numbers and the cycle ------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["ico4", "fan"])
+@pytest.mark.parametrize("name", ["ico4", "fan", "ico4+smooth", "fan+smooth"])
 def test_setup_is_galerkin(name):
     cs = case(name)
     w, c = _operator(cs, "varying")
@@ -207,6 +253,14 @@ def test_setup_is_galerkin(name):
         agg = np.asarray(agg)
         P = np.zeros((len(agg), cs.h.nbr[lvl + 1].shape[0]))
         P[np.arange(len(agg)), agg] = 1.0
+        if lvl == 0 and cs.h.smooth is not None:
+            # (I − ω D⁻¹A) T, ω = 4 / (3 λ), λ the Gershgorin bound of D⁻¹A
+            d = np.diag(A)
+            lam = np.max(np.abs(A).sum(1) / d)
+            np.testing.assert_allclose(float(lv.lam[0]), lam, rtol=1e-12)
+            np.testing.assert_allclose(float(lv.omega), 4.0 / (3.0 * lam), rtol=1e-12)
+            P = P - 4.0 / (3.0 * lam) * (A / d[:, None]) @ P
+            assert (P != 0).sum() > 2 * len(agg)  # (isolated padded rows: one entry)
         A = P.T @ A @ P
         np.testing.assert_allclose(_level_dense(lv, lvl + 1), A, atol=1e-10 * np.abs(A).max())
         # the products the cycle runs (table gathers + overflow sums) are the same operator
@@ -237,7 +291,8 @@ def _pcg(A, B, b, tol, maxiter):
     return x, maxiter + 1
 
 
-def test_cycle_is_spd_on_components_and_padded_rows():
+@pytest.mark.parametrize("smooth", [False, True])
+def test_cycle_is_spd_on_components_and_padded_rows(smooth):
     # Two spheres far apart (two components, no bridge), padded with isolated rows as the
     # contraction pads them; small enough to form B, with three levels.
     s = trimesh.creation.icosphere(subdivisions=2)
@@ -247,7 +302,7 @@ def test_cycle_is_spd_on_components_and_padded_rows():
     assert g.report["components"] == 2 and len(g.bridges) == 0
     n, N = g.n, g.n + 60
     nb = lap.from_graph(g, N, g.ring.shape[1] + 2)
-    h = mg.build_hierarchy(nb.ring, nb.ring_mask, coarsest=16)
+    h = mg.build_hierarchy(nb.ring, nb.ring_mask, coarsest=16, smooth=smooth)
     assert len(h.agg) >= 3 and h.nbr[-1].shape[0] <= 16
     w = _weights(jnp.zeros((N, 3)).at[:n].set(g.positions), nb)
     c = jnp.full(N, 1e-3 * float(jnp.mean(jnp.sum(w[:n], 1))))
@@ -283,7 +338,7 @@ def test_cycle_is_symmetric_and_positive(kind):
     assert bool(jnp.all(jnp.isfinite(bu)))
 
 
-@pytest.mark.parametrize("name", ["ico4", "torus"])
+@pytest.mark.parametrize("name", ["ico4", "torus", "ico4+smooth", "torus+smooth"])
 @pytest.mark.parametrize("kind", ["hard", "easy", "varying", "stiff"])
 def test_pcg_converges_far_faster_than_jacobi(name, kind):
     cs = case(name)
@@ -302,10 +357,25 @@ def test_pcg_converges_far_faster_than_jacobi(name, kind):
     assert it <= limit and it * ratio < it_jac, (it, it_jac)
 
 
-def test_iterations_do_not_grow_with_mesh_size():
+@pytest.mark.parametrize("name", ["ico4", "torus"])
+@pytest.mark.parametrize("kind", ["hard", "stiff"])
+def test_a_smoothed_prolongator_needs_fewer_iterations(name, kind):
+    its = []
+    for cs in (case(name), case(name + "+smooth")):
+        w, c = _operator(cs, kind)
+        x, info = _mg_solve(cs.h, cs.nb, w, c, _rhs(cs.n))
+        A = _dense_operator(cs, w, c)
+        res = np.linalg.norm(A @ np.asarray(x) - np.asarray(_rhs(cs.n)), axis=0)
+        assert res.max() <= 1.01 * TOL * np.linalg.norm(np.asarray(_rhs(cs.n)), axis=0).min()
+        its.append(int(info.iterations))
+    assert its[1] < its[0], its  # plain / smoothed, W-cycles: 13-14 / 10
+
+
+@pytest.mark.parametrize("suffix", ["", "+smooth"])
+def test_iterations_do_not_grow_with_mesh_size(suffix):
     its = []
     for name in ("ico4", "ico6"):  # 2562 and 40962 vertices
-        cs = case(name)
+        cs = case(name + suffix)
         w, c = _operator(cs, "hard")
         its.append(int(_mg_solve(cs.h, cs.nb, w, c, _rhs(cs.n))[1].iterations))
     assert its[1] <= its[0] + 3 and its[1] <= 20, its  # Jacobi-CG: 108 and 300
@@ -341,8 +411,9 @@ def test_dense_inverse_matches_numpy():
 
 @pytest.mark.parametrize("variant", [dict(), dict(degree=3), dict(gamma=1, alpha=1.0),
                                      dict(low=mg.CHEBYSHEV_LOW), dict(low=0.3, gamma=1, alpha=1.0)])
-def test_repeated_cycles_are_spd_and_converge(variant):
-    cs = case("torus")
+@pytest.mark.parametrize("name", ["torus", "torus+smooth"])
+def test_repeated_cycles_are_spd_and_converge(variant, name):
+    cs = case(name)
     w, c = _operator(cs, "hard")
     r = _rhs(cs.n, seed=3)
     lv = jax.jit(mg.setup)(cs.h, w, c)
@@ -360,7 +431,13 @@ def test_repeated_cycles_are_spd_and_converge(variant):
         scale = float(jnp.linalg.norm(u) * jnp.linalg.norm(z[:, 1:2]))
         assert abs(float(jnp.vdot(u, z[:, 1:2]) - jnp.vdot(v, z[:, :1]))) <= 1e-10 * scale
         assert float(jnp.vdot(u, z[:, :1])) > 0
-    assert errs[0] > errs[1] > errs[2]
+    if "low" in variant and name.endswith("+smooth"):
+        # Chebyshev cycles minimise the largest error factor on [low, hi], not the error at
+        # each count: with the smoothed cycle's spectrum well above low = 0.2, two cycles leave
+        # more error than one on this torus (0.36 against 0.29); four still beat one.
+        assert errs[2] < errs[0]
+    else:
+        assert errs[0] > errs[1] > errs[2]
     cycle = {k: v for k, v in variant.items() if k != "low"}
     np.testing.assert_allclose(mg.apply_inverse(lv, r[:, 0], 1, **variant),
                                mg.vcycle(lv, r, **cycle)[:, 0], rtol=1e-9, atol=1e-12)
