@@ -306,6 +306,17 @@ def _pair_round(n: int, edges: np.ndarray, strength: np.ndarray, seed: int) -> n
     return rep
 
 
+def _aggregate_pattern(edges: np.ndarray, agg: np.ndarray, nc: int):
+    """The edges ``(E_c, 2)`` joining the aggregates ``agg`` (of ``nc``) of ``edges``' ends, and
+    each edge's coarse edge (−1 inside an aggregate)."""
+    a, b = agg[edges[:, 0]], agg[edges[:, 1]]
+    keep = a != b
+    coarse, inv = _unique_edges(a[keep], b[keep], nc)
+    emap = np.full(len(edges), -1, np.int64)
+    emap[keep] = inv
+    return coarse, emap
+
+
 def _coarsen(n: int, edges: np.ndarray, strength: np.ndarray, seed: int):
     """Compose ``ROUNDS_PER_LEVEL`` pairwise rounds: ``agg (n,)``, coarse size, coarse edges,
     their strengths, and each fine edge's coarse edge (−1 inside an aggregate)."""
@@ -316,12 +327,9 @@ def _coarsen(n: int, edges: np.ndarray, strength: np.ndarray, seed: int):
         rep = _pair_round(nc, ce, cm, seed + r)
         uniq, step = np.unique(rep, return_inverse=True)
         nc_new = len(uniq)
-        a, b = step[ce[:, 0]], step[ce[:, 1]]
-        keep = a != b
-        ce_new, inv = _unique_edges(a[keep], b[keep], nc_new)
-        cm_new = np.bincount(inv, weights=cm[keep], minlength=len(ce_new))
-        emap_step = np.full(len(ce), -1, np.int64)
-        emap_step[keep] = inv
+        ce_new, emap_step = _aggregate_pattern(ce, step, nc_new)
+        keep = emap_step >= 0
+        cm_new = np.bincount(emap_step[keep], weights=cm[keep], minlength=len(ce_new))
         ok = emap >= 0
         emap[ok] = emap_step[emap[ok]]
         agg = step[agg]
@@ -421,17 +429,6 @@ def _smoothed(n: int, edges: np.ndarray, agg: np.ndarray, nc: int):
                 dir_edge=de, dir_entry=np.searchsorted(pk, du * nc + agg[dv]), b_row=brow,
                 b_of_entry=np.searchsorted(bk, pk), b_term=np.searchsorted(bk, b_keys),
                 b_edge=de[t_dir], b_p=t_p, c_p=c_p, c_b=c_b, c_target=target), coarse_edges
-
-
-def _aggregate_pattern(edges: np.ndarray, agg: np.ndarray, nc: int):
-    """The edges of the aggregated operator of a level's edges, and each edge's coarse edge
-    (−1 inside an aggregate)."""
-    a, b = agg[edges[:, 0]], agg[edges[:, 1]]
-    keep = a != b
-    coarse, inv = _unique_edges(a[keep], b[keep], nc)
-    emap = np.full(len(edges), -1, np.int64)
-    emap[keep] = inv
-    return coarse, emap
 
 
 def build_hierarchy(ring, ring_mask, weights=None, *, coarsest: int = COARSEST,
