@@ -146,6 +146,25 @@ def test_preconditioners_agree(monkeypatch):
         assert np.all(np.asarray(r.history.cg_residual)[np.asarray(r.history.active)] <= 1e-11)
 
 
+def test_a_smoothed_finest_level_in_float32_contracts_as_closely(monkeypatch):
+    # float32 cycles over a float64 Galerkin product, three levels: as near a tightly solved
+    # float64 contraction as the plain hierarchy (1.2e-4 and 1.5e-4), in fewer CG iterations
+    # (101 against 131).
+    g = jaxskel.load(trimesh.creation.torus(1.0, 0.3, major_sections=64, minor_sections=44))
+    p = ContractionParams(preconditioner="multigrid", max_iterations=4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ContractionWarning)
+        exact = jaxskel.contract(g, p.replace(dtype="float64", cg_tol=1e-10,
+                                              cg_max_iterations=1000))
+        plain = jaxskel.contract(g, p)
+        monkeypatch.setattr(contraction, "MULTIGRID_SMOOTH_MIN_VERTICES", 0)
+        smooth = jaxskel.contract(g, p)
+    counts = [int(np.sum(r.history.cg_iterations)) for r in (plain, smooth)]
+    assert counts[1] < 0.9 * counts[0], counts
+    for r in (plain, smooth):
+        assert np.abs(np.asarray(r.normalised) - np.asarray(exact.normalised)).max() < 5e-4
+
+
 def test_chebyshev_cycles_need_fewer_cg_iterations_than_stationary_ones():
     f = figure("double_torus")
     g = jaxskel.load((f.vertices, f.faces))
