@@ -19,8 +19,8 @@ Meshes: the camel of ``speed.py``'s ladder at full resolution (5k, 20k, 80k vert
 decimated to 10k as ``skeletonize`` contracts it. Lower is better; a rate that grows with the
 mesh means more CG iterations on larger meshes.
 
-With ``--cg``, a second table: on the 10k decimated camel, the CG iterations of outer
-iterations 1, 6 and 8 (the state rebuilt by contracting that far) for the kernel's own
+With ``--cg``, a second table: on the 10k decimated camel, the CG iterations of every outer
+iteration (the state rebuilt by contracting that far) and their totals, for the kernel's own
 preconditioner (its history) against the same flexible CG in scipy with ``P⁻²``, each
 ``P⁻¹`` exact (sparse LU), one or two smoothed-aggregation V-cycles.
 
@@ -199,15 +199,17 @@ def _solver_counts(a, b, x0, pm, h, n: int, tol: float) -> list[int]:
                   for m in (1, 2)]
 
 
-def cg_counts(graph, iterations=(0, 5, 7)):
-    """Rows (outer iteration, kernel, exact, SA-V ×1, SA-V ×2) of CG iteration counts."""
+def cg_counts(graph):
+    """Rows (outer iteration, kernel, exact, SA-V ×1, SA-V ×2) of CG iteration counts, one per
+    outer iteration the kernel ran."""
     p = C.ContractionParams()
     nb, h, _, n_pad = C._kernel_inputs([graph], p, True)
-    kernel = np.asarray(jaxskel.contract(graph, p).history.cg_iterations)
+    result = jaxskel.contract(graph, p)
+    kernel = np.asarray(result.history.cg_iterations)
     n = graph.n
     ring, mask = np.asarray(nb.ring), np.asarray(nb.ring_mask)
     out = []
-    for k in iterations:
+    for k in map(int, np.flatnonzero(np.asarray(result.history.active))):
         x, wh, wl = _state(graph, p, nb, n_pad, k)
         w = np.asarray(lap.cotangent_weights(x, nb), np.float64)
         lap_w = _laplacian(w, ring, mask, n)
@@ -269,8 +271,10 @@ def main(argv=None) -> int:
     if args.cg:
         print("\n| outer iteration | kernel | exact P⁻¹ | SA-V ×1 | SA-V ×2 |")
         print("|---|---|---|---|---|")
-        for row in cg_counts(decimated):
+        rows = cg_counts(decimated)
+        for row in rows:
             print("| " + " | ".join(map(str, row)) + " |", flush=True)
+        print("| all | " + " | ".join(str(sum(r[i] for r in rows)) for i in range(1, 5)) + " |")
     return 0
 
 
