@@ -43,3 +43,14 @@ def skeleton_of(name: str, resolution: int | None = None):
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_kernels():
+    """Drop JAX's in-memory compiled kernels after each test module. One process runs the whole
+    suite, and every executable XLA's CPU backend keeps holds its own memory mappings; the
+    suite's thousands of kernels otherwise accumulate to the end of the run."""
+    yield
+    import jax
+
+    jax.clear_caches()
