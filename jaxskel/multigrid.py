@@ -229,9 +229,6 @@ class Levels(NamedTuple):
         that each product with a level's operator gathers only the vector).
     over : tuple of (m_l,) float
         Weight of each overflow entry (through ``over_edge``).
-    omega : () float
-        Damping ``ω`` of the smoothed prolongator (:func:`_omega` of ``lam[0]``; unused
-        without one).
     """
 
     hierarchy: Hierarchy
@@ -242,7 +239,6 @@ class Levels(NamedTuple):
     coarse_inverse: jax.Array
     table: tuple
     over: tuple
-    omega: jax.Array | None = None
 
 
 # --- host: graph coarsening ----------------------------------------------------------------------
@@ -746,7 +742,7 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
         return tuple(x.astype(dtype) for x in xs)
 
     return Levels(h, cast(weights), cast(diags), cast(invs), cast(lams), inv_c, cast(tables),
-                  cast(overs), _omega(lams[0]).astype(dtype))
+                  cast(overs))
 
 
 def _omega(lam):
@@ -833,7 +829,8 @@ def _cycle(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float, ga
     x, res = _chebyshev(levels, lvl, r, degree, ratio)
     smoothed = lvl == 0 and h.smooth is not None
     if smoothed:  # Pᵀ = Tᵀ (I − ω A D⁻¹): one more product, then the aggregates' sums
-        res = res - levels.omega * level_matvec(levels, 0, levels.inv_diag[0][:, None] * res)
+        omega = _omega(levels.lam[0])
+        res = res - omega * level_matvec(levels, 0, levels.inv_diag[0][:, None] * res)
     # Restriction Tᵀ: sum over each aggregate. Padded coarse nodes' rows of the operator are
     # zero, so the residual is zero there and their join to node 0 adds nothing.
     rc = jax.ops.segment_sum(res, h.agg[lvl], num_segments=h.nbr[lvl + 1].shape[0])
@@ -850,7 +847,7 @@ def _cycle(levels: Levels, lvl: int, r: jax.Array, degree: int, ratio: float, ga
         ec = jax.lax.fori_loop(0, gamma, again, jnp.zeros_like(rc))
     e = ec[h.agg[lvl]]
     if smoothed:  # P = (I − ω D⁻¹A) T
-        x = x + e - levels.omega * levels.inv_diag[0][:, None] * level_matvec(levels, 0, e)
+        x = x + e - omega * levels.inv_diag[0][:, None] * level_matvec(levels, 0, e)
     else:
         x = x + alpha * e
     res = r - level_matvec(levels, lvl, x)

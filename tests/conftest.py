@@ -7,6 +7,7 @@ import functools
 import os
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -51,6 +52,4 @@ def _release_compiled_kernels():
     suite, and every executable XLA's CPU backend keeps holds its own memory mappings; the
     suite's thousands of kernels otherwise accumulate to the end of the run."""
     yield
-    import jax
-
     jax.clear_caches()

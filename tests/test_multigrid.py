@@ -258,7 +258,8 @@ def test_setup_is_galerkin(name):
             d = np.diag(A)
             lam = np.max(np.abs(A).sum(1) / d)
             np.testing.assert_allclose(float(lv.lam[0]), lam, rtol=1e-12)
-            np.testing.assert_allclose(float(lv.omega), 4.0 / (3.0 * lam), rtol=1e-12)
+            np.testing.assert_allclose(float(mg._omega(lv.lam[0])), 4.0 / (3.0 * lam),
+                                       rtol=1e-12)
             P = P - 4.0 / (3.0 * lam) * (A / d[:, None]) @ P
             assert (P != 0).sum() > 2 * len(agg)  # (isolated padded rows: one entry)
         A = P.T @ A @ P
@@ -363,10 +364,10 @@ def test_a_smoothed_prolongator_needs_fewer_iterations(name, kind):
     its = []
     for cs in (case(name), case(name + "+smooth")):
         w, c = _operator(cs, kind)
-        x, info = _mg_solve(cs.h, cs.nb, w, c, _rhs(cs.n))
-        A = _dense_operator(cs, w, c)
-        res = np.linalg.norm(A @ np.asarray(x) - np.asarray(_rhs(cs.n)), axis=0)
-        assert res.max() <= 1.01 * TOL * np.linalg.norm(np.asarray(_rhs(cs.n)), axis=0).min()
+        b = _rhs(cs.n)
+        x, info = _mg_solve(cs.h, cs.nb, w, c, b)
+        res = np.linalg.norm(_dense_operator(cs, w, c) @ np.asarray(x) - np.asarray(b), axis=0)
+        assert res.max() <= 1.01 * TOL * np.linalg.norm(np.asarray(b), axis=0).min()
         its.append(int(info.iterations))
     assert its[1] < its[0], its  # plain / smoothed, W-cycles: 13-14 / 10
 
