@@ -14,10 +14,9 @@ the rays over the CPU's cores in threads (NumPy releases the GIL in its loops an
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
+
+from .threads import over_rows
 
 __all__ = ["FaceTree", "perpendicular_basis"]
 
@@ -53,11 +52,9 @@ _WINDING_BETA = 2.0
 # Slack of the normal-cone test of first_hit's facing mode, in cosine: a node at the edge of
 # its cone is walked.
 _CONE_MARGIN = 1e-9
-# Threads for first_hit (one per core, at most 8: each holds ~10 MB of batch temporaries), and
-# the fewest rays worth a thread of their own. Measured on 637k SDF rays of a 21k-vertex mesh
+# The fewest rays worth a thread of their own in first_hit (threads.over_rows: one per core,
+# each holding ~10 MB of batch temporaries). Measured on 637k SDF rays of a 21k-vertex mesh
 # with both cores of a 2-core machine free: 1.65× over one thread.
-_CORES = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-_WORKERS = max(1, min(8, _CORES or 1))
 _RAYS_PER_WORKER = 4096
 # The same for winding-number queries (inside tests).
 _QUERIES_PER_WORKER = 256
@@ -320,18 +317,11 @@ class FaceTree:
     def winding(self, points: np.ndarray, beta: float) -> np.ndarray:
         """Generalised winding number at (m, 3) points, dipole far field beyond beta radii.
 
-        The points are split into one contiguous range per core (``_WORKERS``, at least
+        The points are split into one contiguous range per core (at least
         ``_QUERIES_PER_WORKER`` each), walked in threads, as in :meth:`first_hit`."""
         p = np.asarray(points, dtype=np.float64)
-        n = len(p)
-        workers = int(min(_WORKERS, max(1, n // _QUERIES_PER_WORKER)))
-        if workers == 1:
-            return self._winding(p, beta)
-        cuts = np.linspace(0, n, workers + 1).round().astype(np.int64)
-        with ThreadPoolExecutor(workers) as pool:
-            parts = pool.map(lambda lo_hi: self._winding(p[lo_hi[0]:lo_hi[1]], beta),
-                             zip(cuts[:-1], cuts[1:], strict=True))
-            return np.concatenate(list(parts))
+        return np.concatenate(over_rows(lambda lo, hi: self._winding(p[lo:hi], beta), len(p),
+                                        _QUERIES_PER_WORKER))
 
     def _winding(self, points: np.ndarray, beta: float) -> np.ndarray:
         p = np.ascontiguousarray(points.T)
@@ -401,7 +391,8 @@ class FaceTree:
 
         Notes
         -----
-        The rays are split into one contiguous range per core (``_WORKERS``), walked in threads.
+        The rays are split into one contiguous range per core, walked in threads
+        (:func:`jaxskel.threads.over_rows`).
         """
         o = np.ascontiguousarray(np.asarray(origins, dtype=np.float64).T)
         d = np.ascontiguousarray(np.asarray(directions, dtype=np.float64).T)
@@ -413,20 +404,12 @@ class FaceTree:
         length = np.sqrt(_dot(d, d))
         nodes, faces = self._blocks(facing)
         front = facing is not None
-        n = len(best)
-        workers = int(min(_WORKERS, max(1, n // _RAYS_PER_WORKER)))
-        cuts = np.linspace(0, n, workers + 1).round().astype(np.int64)
 
-        def walk(lo_hi):
+        def walk(lo, hi):
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                _walk_rays(nodes, faces, front, o, d, inv, length, best, face, *lo_hi)
+                _walk_rays(nodes, faces, front, o, d, inv, length, best, face, lo, hi)
 
-        ranges = list(zip(cuts[:-1], cuts[1:], strict=True))
-        if workers == 1:
-            walk(ranges[0])
-        else:
-            with ThreadPoolExecutor(workers) as pool:
-                list(pool.map(walk, ranges))
+        over_rows(walk, len(best), _RAYS_PER_WORKER)
         hit = face >= 0
         best[~hit] = np.inf
         face[hit] = self.order[face[hit]]

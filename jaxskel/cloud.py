@@ -31,13 +31,16 @@ from . import constants as C
 from .bvh import perpendicular_basis
 from .errors import InputError
 from .io import check_finite, unique_rows, unique_values
+from .threads import over_rows
 
 __all__ = ["cloud_graph", "default_k", "estimate_normals", "local_rings", "mesh_cloud",
            "subsample", "surface_variation"]
 
 #: Points per block of the vectorised Delaunay test: 8192 points × 66 candidates × 12 points of
-#: float64 is about 50 MB per temporary.
+#: float64 is about 50 MB per temporary (per thread).
 BLOCK = 8192
+#: The fewest points worth a thread of their own in :func:`local_rings`.
+RING_ROWS_PER_WORKER = 1024
 
 
 def default_k(n: int) -> int:
@@ -289,49 +292,60 @@ def local_rings(uv: np.ndarray, mask: np.ndarray):
     A candidate triangle (origin, a, b) is Delaunay when no other neighbour lies strictly inside
     its circumcircle (a relative tolerance of 1e-9 lets co-circular points, as on a regular
     grid, count as outside). The ring members are the neighbours of accepted triangles, sorted
-    by angle; consecutive members less than π apart form the ring's triangles.
+    by angle; consecutive members less than π apart form the ring's triangles. The rows run in
+    blocks of ``BLOCK``, in one thread per core (:func:`jaxskel.threads.over_rows`; 5k noisy
+    hand points on 2 cores: loading 0.44 → 0.35 s).
     """
     n, K, _ = uv.shape
     order = np.zeros((n, K), dtype=np.int64)
     size = np.zeros(n, dtype=np.int64)
     closed = np.zeros((n, K), dtype=bool)
     ia, ib = np.triu_indices(K, 1)
-    for lo in range(0, n, BLOCK):
-        hi = min(n, lo + BLOCK)
-        p, m = uv[lo:hi], mask[lo:hi]
-        a, b = p[:, ia], p[:, ib]
-        aa, bb = np.einsum("npd,npd->np", a, a), np.einsum("npd,npd->np", b, b)
-        det = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-        ok = m[:, ia] & m[:, ib] & (np.abs(det) > 1e-9 * np.sqrt(aa * bb))
-        safe = np.where(ok, det, 1.0)
-        ox = 0.5 * (b[..., 1] * aa - a[..., 1] * bb) / safe
-        oy = 0.5 * (a[..., 0] * bb - b[..., 0] * aa) / safe
-        r2 = ox * ox + oy * oy
-        pp = np.einsum("nkd,nkd->nk", p, p)
-        # |q - o|² < |o|²  ⟺  |q|² − 2 q·o < 0, for the circle through the origin.
-        power = pp[:, None, :] - 2.0 * (p[:, None, :, 0] * ox[..., None]
-                                        + p[:, None, :, 1] * oy[..., None])
-        inside = (power < -1e-9 * r2[..., None]) & m[:, None, :]
-        cand = np.arange(len(ia))
-        inside[:, cand, ia] = False
-        inside[:, cand, ib] = False
-        accepted = ok & ~inside.any(axis=2)
-        member = np.zeros((hi - lo, K), dtype=bool)
-        rows, cols = np.nonzero(accepted)
-        member[rows, ia[cols]] = True
-        member[rows, ib[cols]] = True
-        theta = np.where(member, np.arctan2(p[..., 1], p[..., 0]), np.inf)
-        o = np.argsort(theta, axis=1, kind="stable")
-        s = member.sum(axis=1)
-        t = np.take_along_axis(theta, o, axis=1)
-        slot = np.arange(K)[None, :]
-        nxt = np.where(slot + 1 < s[:, None], slot + 1, 0)
-        t_next = np.take_along_axis(t, nxt, axis=1)
-        t, t_next = np.where(np.isfinite(t), t, 0.0), np.where(np.isfinite(t_next), t_next, 0.0)
-        gap = np.where(slot + 1 < s[:, None], t_next - t, t_next + 2.0 * np.pi - t)
-        order[lo:hi], size[lo:hi] = o, s
-        closed[lo:hi] = (slot < s[:, None]) & (s[:, None] >= 2) & (gap < np.pi - 1e-9) & (gap > 0)
+
+    def rings(first, last):
+        for lo in range(first, last, BLOCK):
+            _block_rings(uv, mask, ia, ib, lo, min(last, lo + BLOCK), order, size, closed)
+
+    over_rows(rings, n, RING_ROWS_PER_WORKER)
     return order, size, closed
+
+
+def _block_rings(uv, mask, ia, ib, lo, hi, order, size, closed):
+    """:func:`local_rings` of the rows ``lo:hi``, written into ``order``, ``size``, ``closed``."""
+    K = uv.shape[1]
+    p, m = uv[lo:hi], mask[lo:hi]
+    a, b = p[:, ia], p[:, ib]
+    aa, bb = np.einsum("npd,npd->np", a, a), np.einsum("npd,npd->np", b, b)
+    det = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    ok = m[:, ia] & m[:, ib] & (np.abs(det) > 1e-9 * np.sqrt(aa * bb))
+    safe = np.where(ok, det, 1.0)
+    ox = 0.5 * (b[..., 1] * aa - a[..., 1] * bb) / safe
+    oy = 0.5 * (a[..., 0] * bb - b[..., 0] * aa) / safe
+    r2 = ox * ox + oy * oy
+    pp = np.einsum("nkd,nkd->nk", p, p)
+    # |q - o|² < |o|²  ⟺  |q|² − 2 q·o < 0, for the circle through the origin.
+    power = pp[:, None, :] - 2.0 * (p[:, None, :, 0] * ox[..., None]
+                                    + p[:, None, :, 1] * oy[..., None])
+    inside = (power < -1e-9 * r2[..., None]) & m[:, None, :]
+    cand = np.arange(len(ia))
+    inside[:, cand, ia] = False
+    inside[:, cand, ib] = False
+    accepted = ok & ~inside.any(axis=2)
+    member = np.zeros((hi - lo, K), dtype=bool)
+    rows, cols = np.nonzero(accepted)
+    member[rows, ia[cols]] = True
+    member[rows, ib[cols]] = True
+    theta = np.where(member, np.arctan2(p[..., 1], p[..., 0]), np.inf)
+    o = np.argsort(theta, axis=1, kind="stable")
+    s = member.sum(axis=1)
+    t = np.take_along_axis(theta, o, axis=1)
+    slot = np.arange(K)[None, :]
+    nxt = np.where(slot + 1 < s[:, None], slot + 1, 0)
+    t_next = np.take_along_axis(t, nxt, axis=1)
+    t, t_next = np.where(np.isfinite(t), t, 0.0), np.where(np.isfinite(t_next), t_next, 0.0)
+    gap = np.where(slot + 1 < s[:, None], t_next - t, t_next + 2.0 * np.pi - t)
+    order[lo:hi], size[lo:hi] = o, s
+    closed[lo:hi] = (slot < s[:, None]) & (s[:, None] >= 2) & (gap < np.pi - 1e-9) & (gap > 0)
 
 
 def canonical_order(x: np.ndarray) -> np.ndarray:

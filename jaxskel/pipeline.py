@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import sys
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import jax
 import numpy as np
@@ -91,7 +93,8 @@ def _mean_edge(graph: MeshGraph) -> float:
 
 def _solid(graph: MeshGraph, info: dict):
     """The solid the centring and containment trust, as ``(tree, vertices, inward normals,
-    genus)`` in the input's units, or None; the genus, that of the closed surface of
+    genus)`` in the input's units, or None (what was learnt on the way goes into ``info``); the
+    genus, that of the closed surface of
     :func:`jaxskel.reconstruct.cloud_surface`, only for a noisy (smoothed) cloud, whose
     skeleton's loops the containment then trims to it.
 
@@ -133,6 +136,27 @@ def _solid(graph: MeshGraph, info: dict):
     return FaceTree(sv, sf), sv, -vertex_normals(sv, sf), genus
 
 
+class GraphWork(NamedTuple):
+    """The skeleton stage's work on the graph alone, before any contracted position is known
+    (:func:`graph_work`): the solid of :func:`_solid` with its diagnostics, and the original
+    positions and face tree of the solid-aware surgery (None for a surface without handles)."""
+
+    solid: tuple | None
+    solid_info: dict
+    surgery: tuple | None
+
+
+def graph_work(graph: MeshGraph) -> GraphWork:
+    """Host: the part of :func:`skeleton_from_contraction` that reads the graph only (face
+    trees, inward normals, a cloud's solid and closing). :func:`jaxskel.skeletonize` builds it
+    in a second thread while the contraction runs."""
+    info: dict = {}
+    solid = _solid(graph, info)
+    surgery = (_surgery_solid(graph) if graph.report.get("closed") and _has_handles(graph)
+               else None)
+    return GraphWork(solid, info, surgery)
+
+
 def _has_handles(graph: MeshGraph) -> bool:
     """Whether a closed graph's surface has genus above 0."""
     return euler_genus(graph.faces) > 0
@@ -161,9 +185,11 @@ def _cross_spread(contracted: np.ndarray, node_of: np.ndarray, k: int) -> np.nda
     return np.sqrt(np.maximum(np.linalg.eigvalsh(cov / count[:, None, None])[:, 1], 0.0))
 
 
-def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, ggt, gmt, info):
+def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, ggt, gmt, info,
+                    work: GraphWork):
     """Refinement, grouping, merging, pruning, centring and containment of the surgery's graph,
-    over the input vertices that are not ``excluded``; nodes made only of ``interior`` sheet
+    over the input vertices that are not ``excluded``, in the solid of ``work``; nodes made only
+    of ``interior`` sheet
     vertices (graph vertices) are dropped. (Nodes of a point path's surface samples have no
     input vertex and stay.) The result has no vertex coordinates along its segments yet:
     :func:`skeleton_from_contraction` computes them once, over every input vertex."""
@@ -214,7 +240,8 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
     area = np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=graph.n)
     centred = recentre(skel, points, weights=area[graph.vertex_of_input[~excluded]],
                        smoothing=0.5)
-    solid = _solid(graph, info)
+    solid = work.solid
+    info.update(work.solid_info)
     if solid is not None:
         tree, solid_vertices, solid_inward, loops = solid
         # Keep a centred node only where it stays inside the model.
@@ -253,7 +280,8 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
 
 def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray, *, sdf=None,
                               ggt: float = 0.05, gmt: float = 1.25,
-                              sheets: bool = False) -> tuple[Skeleton, dict]:
+                              sheets: bool = False, work: GraphWork | None = None
+                              ) -> tuple[Skeleton, dict]:
     """Connectivity surgery on a contracted graph, then refinement, merging and pruning.
 
     Parameters
@@ -271,6 +299,8 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray, *, sdf=N
         Keep the parts that contracted into two-sided sheets as triangles
         (:mod:`jaxskel.sheet`): their faces are left out of the surgery, their vertices are
         clustered into sheet nodes, and ``Skeleton.faces`` holds the sheet's triangles.
+    work : GraphWork, optional
+        :func:`graph_work` of ``graph``, when it was built beforehand.
 
     Returns
     -------
@@ -285,11 +315,12 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray, *, sdf=N
         interior, sheet_face = _sheet_split(graph, contracted)
     else:
         interior, sheet_face = np.zeros(graph.n, bool), np.zeros(len(f), bool)
+    work = graph_work(graph) if work is None else work
     solid = {}
-    if graph.report.get("closed") and _has_handles(graph):
+    if work.surgery is not None:
         # A closed mesh bounds a solid: only loops that bound a disc inside it may die. (A
         # solid without handles has no loop to keep, and its surgery is Au et al.'s.)
-        original, tree = _surgery_solid(graph)
+        original, tree = work.surgery
         solid = dict(original=original, solid=tree)
     col = collapse(contracted, f[~sheet_face], **solid)
     info = {"collapse_rounds": int(col.rounds), "nodes_collapsed": len(col.nodes),
@@ -311,7 +342,8 @@ def skeleton_from_contraction(graph: MeshGraph, contracted: np.ndarray, *, sdf=N
                          np.zeros(0))
         info["nodes"] = 0
     else:
-        curve = _curve_skeleton(graph, contracted, col, excluded, interior, sdf, ggt, gmt, info)
+        curve = _curve_skeleton(graph, contracted, col, excluded, interior, sdf, ggt, gmt, info,
+                                work)
     full = np.empty(len(excluded), dtype=np.int64)
     full[~excluded] = curve.vertex_node
     if outliers is not None:
@@ -426,16 +458,25 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
     _describe(graph, say)
     sdf = _shape_diameter(graph, p, say, timings, frame.scale)
 
-    t = time.perf_counter()
-    result = contract(graph, p, sdf=sdf)
-    jax.block_until_ready(result.normalised)
-    timings["contract"] = time.perf_counter() - t
-    return _finish(graph, result, sdf, p, segments, reliable, say, timings, t0).in_frame(frame)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        work = pool.submit(graph_work, graph)
+        t = time.perf_counter()
+        result = contract(graph, p, sdf=sdf)
+        jax.block_until_ready(result.normalised)
+        timings["contract"] = time.perf_counter() - t
+        return _finish(graph, result, sdf, p, segments, reliable, say, timings, t0,
+                       work).in_frame(frame)
 
 
 def _finish(graph: MeshGraph, result, sdf, p: ContractionParams, segments: bool, reliable,
-            say: Progress, timings: dict, t0: float) -> Skeleton:
-    """From a finished contraction of ``graph`` to the Skeleton with its diagnostics."""
+            say: Progress, timings: dict, t0: float, work: Future) -> Skeleton:
+    """From a finished contraction of ``graph`` to the Skeleton with its diagnostics; ``work``
+    is the :func:`graph_work` of ``graph``, started before the contraction.
+
+    Departure from a sequential pipeline, for speed: the graph's own share of the skeleton stage
+    (face trees, normals, a cloud's solid and closing) runs in a second thread while the
+    compiled contraction runs, which on a 2-core CPU leaves about one core idle at 10k vertices.
+    """
     contracted = np.asarray(result.normalised)
     hist = jax.tree_util.tree_map(np.asarray, result.history)
     active = np.asarray(hist.active)
@@ -449,7 +490,8 @@ def _finish(graph: MeshGraph, result, sdf, p: ContractionParams, segments: bool,
     t = time.perf_counter()
     skel, info = skeleton_from_contraction(graph, contracted,
                                            sdf=sdf if p.sdf_grouping else None,
-                                           ggt=p.ggt, gmt=p.gmt, sheets=p.centring)
+                                           ggt=p.ggt, gmt=p.gmt, sheets=p.centring,
+                                           work=work.result())
     timings["skeleton"] = time.perf_counter() - t
     if segments:
         t = time.perf_counter()
@@ -558,23 +600,26 @@ def skeletonize_batch(sources, params: ContractionParams | None = None, *,
 
     devs = batch_devices(devices, len(scans))
     n_devices = 1 if devs is None else len(devs)
-    t = time.perf_counter()
-    results = contract_scans(scans, p, shared=kind == "poses", sdf=sdfs, devices=devs)
-    if kind == "poses":
-        results = [jax.tree_util.tree_map(lambda a, b=b: a[b], results)
-                   for b in range(len(scans))]
-    jax.block_until_ready([r.normalised for r in results])
-    timings["contract"] = time.perf_counter() - t
-    say(f"batch contracted in {timings['contract']:.2f} s on {n_devices} device(s)")
-    out = []
-    for b, (g, r) in enumerate(zip(scans, results, strict=True)):
-        own = dict(timings, contract=timings["contract"] / len(scans))
-        # Each scan's total: its share of the batch's loading and contraction, plus its own
-        # surgery.
-        share = (timings["load"] + timings["contract"]) / len(scans)
-        skel = _finish(g, r, None if sdfs is None else sdfs[b], p, segments, reliable, say,
-                       own, time.perf_counter() - share).in_frame(frames[b])
-        out.append(skel.with_(diagnostics={**skel.diagnostics, "batch": {
-            "kind": kind, "size": len(scans), "index": b, "devices": n_devices,
-            "contract_seconds": timings["contract"]}}))
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        # As in skeletonize: each scan's graph work runs while the batch contracts.
+        works = [pool.submit(graph_work, g) for g in scans]
+        t = time.perf_counter()
+        results = contract_scans(scans, p, shared=kind == "poses", sdf=sdfs, devices=devs)
+        if kind == "poses":
+            results = [jax.tree_util.tree_map(lambda a, b=b: a[b], results)
+                       for b in range(len(scans))]
+        jax.block_until_ready([r.normalised for r in results])
+        timings["contract"] = time.perf_counter() - t
+        say(f"batch contracted in {timings['contract']:.2f} s on {n_devices} device(s)")
+        out = []
+        for b, (g, r) in enumerate(zip(scans, results, strict=True)):
+            own = dict(timings, contract=timings["contract"] / len(scans))
+            # Each scan's total: its share of the batch's loading and contraction, plus its own
+            # surgery.
+            share = (timings["load"] + timings["contract"]) / len(scans)
+            skel = _finish(g, r, None if sdfs is None else sdfs[b], p, segments, reliable, say,
+                           own, time.perf_counter() - share, works[b]).in_frame(frames[b])
+            out.append(skel.with_(diagnostics={**skel.diagnostics, "batch": {
+                "kind": kind, "size": len(scans), "index": b, "devices": n_devices,
+                "contract_seconds": timings["contract"]}}))
     return out

@@ -66,7 +66,7 @@ def test_inside_level_below_half_counts_the_surface_as_inside():
 
 
 def test_winding_of_many_points_in_threads_matches_one_range_and_a_sphere():
-    from jaxskel import bvh
+    from jaxskel import bvh, threads
 
     sphere = trimesh.creation.icosphere(subdivisions=3)
     tree = FaceTree(np.asarray(sphere.vertices), np.asarray(sphere.faces))
@@ -78,4 +78,4 @@ def test_winding_of_many_points_in_threads_matches_one_range_and_a_sphere():
     r = np.linalg.norm(points, axis=1)
     clear = np.abs(r - 1.0) > 0.05  # away from the faceted surface
     np.testing.assert_array_equal(np.abs(w[clear]) > 0.5, r[clear] < 1.0)
-    assert bvh._WORKERS == 1 or len(points) // bvh._QUERIES_PER_WORKER > 1
+    assert threads.WORKERS == 1 or len(points) // bvh._QUERIES_PER_WORKER > 1

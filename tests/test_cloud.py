@@ -408,3 +408,16 @@ def test_subsampling_turns_with_the_points():
         turned = pts @ Rotation.random(random_state=seed).as_matrix().T * 100.0 + 5.0
         kept_t, nearest_t = subsample(turned, 2000)
         assert np.array_equal(kept, kept_t) and np.array_equal(nearest, nearest_t)
+
+
+def test_local_rings_in_threads_equal_one_range(monkeypatch):
+    from jaxskel import cloud
+
+    rng = np.random.default_rng(3)
+    uv = rng.normal(size=(3000, 12, 2))
+    mask = rng.random((3000, 12)) > 0.1
+    threaded = local_rings(uv, mask)
+    monkeypatch.setattr(cloud, "RING_ROWS_PER_WORKER", 10**9)  # one range, this thread
+    monkeypatch.setattr(cloud, "BLOCK", 700)  # and several blocks in it
+    for a, b in zip(threaded, local_rings(uv, mask), strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -224,6 +224,34 @@ def test_cross_spread_ignores_the_spread_along_the_curve():
     assert 0.05 < spread[1] < 0.15
 
 
+def test_graph_work_built_beforehand_gives_the_same_skeleton():
+    # skeletonize builds the graph's share of the skeleton stage in a second thread while the
+    # contraction runs; skeleton_from_contraction builds it itself when it is not given.
+    from jaxskel.pipeline import graph_work, skeleton_from_contraction
+
+    g = jaxskel.load(shapes.torus())
+    x = np.asarray(jaxskel.contract(g).normalised)
+    alone, info = skeleton_from_contraction(g, x)
+    given, info2 = skeleton_from_contraction(g, x, work=graph_work(g))
+    assert graph_work(g).surgery is not None  # a torus has a handle
+    np.testing.assert_array_equal(alone.nodes, given.nodes)
+    np.testing.assert_array_equal(alone.vertex_node, given.vertex_node)
+    assert list(info) == list(info2) and alone.cycle_rank == 1
+
+
+def test_an_error_in_the_graph_work_thread_reaches_the_caller(monkeypatch):
+    from jaxskel import pipeline
+
+    def broken(graph):
+        raise RuntimeError("graph work failed")
+
+    monkeypatch.setattr(pipeline, "graph_work", broken)
+    with pytest.raises(RuntimeError, match="graph work failed"):
+        jaxskel.skeletonize(shapes.cylinder())
+    with pytest.raises(RuntimeError, match="graph work failed"):
+        jaxskel.skeletonize_batch([shapes.cylinder(), shapes.cylinder()])
+
+
 def test_sdf_grouping_leaves_a_contracted_torus_alone():
     # A contracted tube's node covers a stretch of curve: spread along it is not "loose".
     # (Counting it grouped 13 of the torus's nodes and tripled its median centredness.)
