@@ -169,3 +169,24 @@ def test_batch_command_shows_jax_one_cpu_device_per_core():
                              capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, out.stderr[-2000:]
         assert int(out.stdout.split()[-1]) == min(scans, cores)
+
+
+def test_the_command_exits_quickly_with_its_output_written_and_its_code(tmp_path):
+    # `python -m jaxskel.cli` runs cli.run, which leaves through os._exit after main(): the
+    # files, stdout and stderr must all be complete, and the exit code main's.
+    f = figure("cylinder", 30)
+    src = tmp_path / "cyl.off"
+    trimesh.Trimesh(f.vertices, f.faces, process=False).export(src)
+    out = tmp_path / "s.json"
+    done = subprocess.run([sys.executable, "-m", "jaxskel.cli", "skeletonize", str(src), "-o",
+                           str(out), "--obj", str(tmp_path / "s.obj")], capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert len(json.loads(out.read_text())["vertex_node"]) == len(f.vertices)
+    assert (tmp_path / "s.obj").read_text().count("\nl ") > 0
+    assert "wrote" in done.stdout and "skeleton:" in done.stderr
+    bad = tmp_path / "bad.off"
+    bad.write_text("OFF\n0 0 0\n")
+    done = subprocess.run([sys.executable, "-m", "jaxskel.cli", "skeletonize", str(bad), "-o",
+                           str(tmp_path / "b.json")], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 2 and "jaxskel: error:" in done.stderr
