@@ -101,6 +101,10 @@ CONTAIN_SPACING = 0.005
 #: each point joins this many nearest.
 ROUTE_REACH = 4.0
 ROUTE_NEIGHBOURS = 16
+#: Of those vertices, each edge keeps about this many, one per cell of a grid around its middle
+#: (cells of 2·reach·length / √ROUTE_POINTS): a long edge's ball held most of the mesh (the
+#: subsampled camel ×4 read from a file: 7,972 of 10k vertices, 0.6 s for two edges).
+ROUTE_POINTS = 1024
 #: Iterations of the ray-based cross-section centring (curve.centre_in_sections); each moves a
 #: node at most half its radius, and two or three reach the centre of a round section.
 SECTION_ITERATIONS = 6

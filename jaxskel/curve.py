@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import constants as C
+from .io import unique_rows
 from .skeleton import Skeleton, points_of_nodes, trace_segments, unique_edges
 
 
@@ -700,17 +701,33 @@ def clear_segments(tree, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     return clear
 
 
+def _thinned(index: np.ndarray, points: np.ndarray, centre: np.ndarray, cell: float
+             ) -> np.ndarray:
+    """The entries of ``index`` (m,) whose ``points`` (m, 3) are each nearest to the centre of
+    their cell, one per occupied cell of a grid of spacing ``cell`` with a corner at
+    ``centre``; sorted."""
+    grid = np.floor((points - centre) / cell)
+    _, group = unique_rows(grid.astype(np.int64), return_inverse=True)
+    off = np.linalg.norm(points - (centre + (grid + 0.5) * cell), axis=1)
+    order = np.lexsort((off, group))
+    first = np.r_[True, group[order][1:] != group[order][:-1]]
+    return np.sort(index[order[first]])
+
+
 def inside_paths(nodes: np.ndarray, edges: np.ndarray, vertices: np.ndarray,
                  normals: np.ndarray, tree, kdtree, reach: float = C.ROUTE_REACH,
-                 neighbours: int = C.ROUTE_NEIGHBOURS) -> list[np.ndarray | None]:
+                 neighbours: int = C.ROUTE_NEIGHBOURS, points_per_edge: int = C.ROUTE_POINTS
+                 ) -> list[np.ndarray | None]:
     """For each edge (a, b) between nodes inside a closed mesh: the shortest path from a to b
     that meets no face, through the inward-chord midpoints of the mesh vertices near the edge.
 
     The graph of the path search has the two ends and the chord midpoints (near the medial
     surface, see :func:`inward_midpoints`) of the mesh vertices within ``reach`` × the edge's
-    length of its middle; each point joins its ``neighbours`` nearest when the segment between
-    them is clear (:func:`clear_segments`). The shortest path is then pulled taut: from each
-    kept point it jumps to the farthest later point in clear view.
+    length of its middle (where more than ``points_per_edge`` lie there, one per cell of a grid
+    of spacing ``2 · reach · length / √points_per_edge``, :func:`_thinned`); each point joins its
+    ``neighbours`` nearest when the segment between them is clear (:func:`clear_segments`).
+    The shortest path is then pulled taut: from each kept point it jumps to the farthest later
+    point in clear view.
 
     Parameters
     ----------
@@ -735,25 +752,32 @@ def inside_paths(nodes: np.ndarray, edges: np.ndarray, vertices: np.ndarray,
     a, b = nodes[edges[:, 0]], nodes[edges[:, 1]]
     length = np.linalg.norm(b - a, axis=1)
     middle = 0.5 * (a + b)
-    near = kdtree.query_ball_point(middle, reach * length)
-    used = np.unique(np.concatenate([np.asarray(x, dtype=np.int64) for x in near] + [[]]))
-    used = used.astype(np.int64)
+    near = [np.asarray(x, dtype=np.int64)
+            for x in kdtree.query_ball_point(middle, reach * length)]
+    for e, members in enumerate(near):
+        if len(members) > points_per_edge:
+            near[e] = _thinned(members, vertices[members], middle[e],
+                               2.0 * reach * length[e] / np.sqrt(points_per_edge))
+    used = np.unique(np.concatenate(near + [np.zeros(0, np.int64)]))
     cand, ok = inward_midpoints(vertices[used], vertices[used], normals[used], tree,
                                 cKDTree(vertices[used]), k=1) if len(used) else (None, None)
+    # The chord midpoint of each used vertex, where it lies inside (slot -1: none).
+    slot = np.full(len(vertices), -1, dtype=np.int64)
+    if len(used):
+        slot[used[ok[:, 0]]] = np.arange(int(ok[:, 0].sum()))
     points = cand[:, 0][ok[:, 0]] if len(used) else np.zeros((0, 3))
-    cand_tree = cKDTree(points) if len(points) else None
     ends_inside = tree.inside(np.concatenate([a, b])).reshape(2, -1).all(axis=0)
     paths: list[np.ndarray | None] = [None] * len(edges)
-    if cand_tree is None:
-        return paths
-    # Each edge's graph: its ends and the chord midpoints near it, each point joined to its
-    # nearest neighbours where the segment between them is clear. The segments of all edges
-    # are tested in one batch (each ray's test is its own, so batching changes nothing).
+    # Each edge's graph: its ends and the midpoints of its own vertices that lie within its
+    # reach, each point joined to its nearest neighbours where the segment between them is
+    # clear (so an edge gets the path it gets alone). The segments of all edges are tested in
+    # one batch (each ray's test is its own, so batching changes nothing).
     todo = np.flatnonzero(ends_inside)
     local_pts, pairs = [], []
     for e in todo:
-        local = np.asarray(cand_tree.query_ball_point(middle[e], reach * length[e]),
-                           dtype=np.int64)
+        local = slot[near[e]]
+        local = local[local >= 0]
+        local = local[np.linalg.norm(points[local] - middle[e], axis=1) <= reach * length[e]]
         pts = np.concatenate([a[e:e + 1], b[e:e + 1], points[np.sort(local)]])
         k = min(neighbours, len(pts) - 1)
         dist, nb = cKDTree(pts).query(pts, k=k + 1)

@@ -233,7 +233,10 @@ def segment_coordinates(nodes: np.ndarray, segments: list[np.ndarray], vertex_no
                 samples = pts[e] + u[:, None] * (pts[e + 1] - pts[e])
                 arc = np.concatenate([[0.0], np.cumsum(step)])
                 sarc = arc[e] + u * step[e]
-                d, idx = cKDTree(samples).query(points[vs], workers=-1)
+                # (Threads pay from a thousand queries on: a filigree's hundreds of short
+                # segments were slower with them.)
+                d, idx = cKDTree(samples).query(points[vs],
+                                                workers=-1 if len(vs) >= 1024 else 1)
                 t = sarc[idx] / total
         take = d < best_d[vs]
         best_d[vs[take]] = d[take]

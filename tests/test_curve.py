@@ -265,6 +265,47 @@ def test_an_edge_across_the_hole_is_routed_around_it_through_the_tube():
     assert len(short) == 0 and none is None
 
 
+def test_thinning_keeps_one_point_per_cell_the_nearest_to_its_centre():
+    from jaxskel.curve import _thinned
+
+    pts = np.array([[0.1, 0.1, 0.1], [0.5, 0.5, 0.5], [0.9, 0.2, 0.4],  # one cell
+                    [1.5, 0.5, 0.5],  # the next along x
+                    [-0.45, 0.5, 0.5], [-0.9, 0.9, 0.9]])  # the cell below
+    index = np.array([10, 11, 12, 13, 14, 15])
+    kept = _thinned(index, pts, np.zeros(3), 1.0)
+    assert kept.tolist() == [11, 13, 14]
+    # A rigid shift of points and grid together keeps the same points.
+    shift = np.array([3.25, -1.5, 7.0])
+    assert _thinned(index, pts + shift, shift, 1.0).tolist() == [11, 13, 14]
+
+
+def test_a_long_edge_is_routed_through_a_thinned_set_of_its_vertices(monkeypatch):
+    from scipy.spatial import cKDTree
+
+    from jaxskel import curve
+
+    g, nodes, edges = _torus_ring([0, 120, 180, 240, 300])
+    v, tree, kd = g.vertices, g.face_tree(), cKDTree(g.vertices)
+    assert len(kd.query_ball_point(0.5 * (nodes[0] + nodes[1]),
+                                   4.0 * np.linalg.norm(nodes[1] - nodes[0]))) > 256
+    calls = []
+    original = curve.inward_midpoints
+
+    def counted(query, *args, **kw):
+        calls.append(len(query))
+        return original(query, *args, **kw)
+
+    monkeypatch.setattr(curve, "inward_midpoints", counted)
+    full, = curve.inside_paths(nodes, edges[:1], v, g.inward_normals(), tree, kd)
+    thin, = curve.inside_paths(nodes, edges[:1], v, g.inward_normals(), tree, kd,
+                               points_per_edge=256)
+    assert calls[1] < 0.5 * calls[0] and calls[1] <= 2 * 256
+    for path in (full, thin):
+        chain = np.concatenate([nodes[:1], path, nodes[1:2]])
+        assert curve.clear_segments(tree, chain[:-1], chain[1:]).all()
+        assert np.abs(np.hypot(path[:, 0], path[:, 1]) - 1.0).max() < 0.3
+
+
 def test_edges_routed_together_get_the_paths_they_get_alone():
     from scipy.spatial import cKDTree
 
