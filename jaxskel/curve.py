@@ -724,8 +724,9 @@ def inside_paths(nodes: np.ndarray, edges: np.ndarray, vertices: np.ndarray,
     The graph of the path search has the two ends and the chord midpoints (near the medial
     surface, see :func:`inward_midpoints`) of the mesh vertices within ``reach`` × the edge's
     length of its middle (where more than ``points_per_edge`` lie there, one per cell of a grid
-    of spacing ``2 · reach · length / √points_per_edge``, :func:`_thinned`); each point joins its
-    ``neighbours`` nearest when the segment between them is clear (:func:`clear_segments`).
+    of spacing ``2 · reach · length / √points_per_edge``, :func:`_thinned`), those midpoints
+    that lie within that distance too; each point joins its ``neighbours`` nearest when the
+    segment between them is clear (:func:`clear_segments`).
     The shortest path is then pulled taut: from each kept point it jumps to the farthest later
     point in clear view.
 

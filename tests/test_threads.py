@@ -16,8 +16,6 @@ def test_ranges_cover_the_rows_in_order_each_at_least_the_minimum(n, minimum):
 
 def test_results_keep_the_order_of_their_ranges_and_errors_propagate():
     x = np.arange(10000.0)
-    parts = threads.over_rows(lambda lo, hi: np.cumsum(x[lo:hi]) - x[lo:hi].cumsum(), len(x), 10)
-    assert sum(len(p) for p in parts) == len(x)
     np.testing.assert_array_equal(np.concatenate(threads.over_rows(
         lambda lo, hi: x[lo:hi] * 2, len(x), 10)), x * 2)
 
