@@ -76,6 +76,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import InputError
+from .io import unique_values
 from .laplacian import gather_sum
 from .solve import SolveInfo, spd_solve
 
@@ -385,12 +386,6 @@ def _expand(starts: np.ndarray, counts: np.ndarray):
     return owner, starts[owner] + np.arange(int(counts.sum())) - first[owner]
 
 
-def _sorted_unique(keys: np.ndarray) -> np.ndarray:
-    """``np.unique`` of int64 keys by one sort (numpy's own took 0.4 s for 2M keys, hashing)."""
-    k = np.sort(keys)
-    return k[np.r_[True, k[1:] != k[:-1]]] if len(k) else k
-
-
 def _smoothed(n: int, edges: np.ndarray, agg: np.ndarray, nc: int):
     """Host: the patterns of the smoothed prolongator of a level (graph ``edges``, aggregates
     ``agg`` of ``nc`` coarse nodes), of ``B = A P`` and of ``Pᵀ B``: a dict of the
@@ -401,14 +396,14 @@ def _smoothed(n: int, edges: np.ndarray, agg: np.ndarray, nc: int):
     dv = np.concatenate([edges[:, 1], edges[:, 0]])
     de = np.concatenate([np.arange(E), np.arange(E)])
     own = np.arange(n, dtype=np.int64) * nc + agg
-    pk = _sorted_unique(np.concatenate([own, du * nc + agg[dv]]))
+    pk = unique_values(np.concatenate([own, du * nc + agg[dv]]))
     row, col = pk // nc, pk % nc
     plen = np.bincount(row, minlength=n)
     pstart = np.cumsum(plen) - plen
     # B = A P: row i gathers the rows of P of its neighbours (off-diagonal terms) and its own.
     t_dir, t_p = _expand(pstart[dv], plen[dv])
     b_keys = du[t_dir] * nc + col[t_p]
-    bk = _sorted_unique(np.concatenate([pk, b_keys]))
+    bk = unique_values(np.concatenate([pk, b_keys]))
     brow, bcol = bk // nc, bk % nc
     blen = np.bincount(brow, minlength=n)
     bstart = np.cumsum(blen) - blen
