@@ -94,9 +94,8 @@ def _mean_edge(graph: MeshGraph) -> float:
 def _solid(graph: MeshGraph, info: dict):
     """The solid the centring and containment trust, as ``(tree, vertices, inward normals,
     genus)`` in the input's units, or None (what was learnt on the way goes into ``info``); the
-    genus, that of the closed surface of
-    :func:`jaxskel.reconstruct.cloud_surface`, only for a noisy (smoothed) cloud, whose
-    skeleton's loops the containment then trims to it.
+    genus, that of the closed surface of :func:`jaxskel.reconstruct.cloud_surface`, only for a
+    noisy (smoothed) cloud, whose skeleton's loops the containment then trims to it.
 
     A closed mesh bounds its solid. A cloud's global triangulation D is oriented by the cloud's
     normals, so its winding number has an inside too, but only where D closes around the
@@ -189,10 +188,10 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
                     work: GraphWork):
     """Refinement, grouping, merging, pruning, centring and containment of the surgery's graph,
     over the input vertices that are not ``excluded``, in the solid of ``work``; nodes made only
-    of ``interior`` sheet
-    vertices (graph vertices) are dropped. (Nodes of a point path's surface samples have no
-    input vertex and stay.) The result has no vertex coordinates along its segments yet:
-    :func:`skeleton_from_contraction` computes them once, over every input vertex."""
+    of ``interior`` sheet vertices (graph vertices) are dropped. (Nodes of a point path's surface
+    samples have no input vertex and stay.) The result has no vertex coordinates along its
+    segments yet: :func:`skeleton_from_contraction` computes them once, over every input
+    vertex."""
     nodes = refine_embedding(col.node_of_vertex, col.nodes, contracted, graph.positions)
     nodes_in = graph.to_input_units(nodes)
     vertex_node = col.node_of_vertex[graph.vertex_of_input][~excluded]
@@ -458,6 +457,10 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
     _describe(graph, say)
     sdf = _shape_diameter(graph, p, say, timings, frame.scale)
 
+    # Departure from a sequential pipeline, for speed: the graph's own share of the skeleton
+    # stage (face trees, normals, a cloud's solid and closing) runs in a second thread while
+    # the compiled contraction runs, which on a 2-core CPU leaves about one core idle at 10k
+    # vertices.
     with ThreadPoolExecutor(max_workers=1) as pool:
         work = pool.submit(graph_work, graph)
         t = time.perf_counter()
@@ -471,12 +474,8 @@ def skeletonize(source, params: ContractionParams | None = None, *, segments: bo
 def _finish(graph: MeshGraph, result, sdf, p: ContractionParams, segments: bool, reliable,
             say: Progress, timings: dict, t0: float, work: Future) -> Skeleton:
     """From a finished contraction of ``graph`` to the Skeleton with its diagnostics; ``work``
-    is the :func:`graph_work` of ``graph``, started before the contraction.
-
-    Departure from a sequential pipeline, for speed: the graph's own share of the skeleton stage
-    (face trees, normals, a cloud's solid and closing) runs in a second thread while the
-    compiled contraction runs, which on a 2-core CPU leaves about one core idle at 10k vertices.
-    """
+    is the :func:`graph_work` of ``graph``, started before the contraction (see
+    :func:`skeletonize`)."""
     contracted = np.asarray(result.normalised)
     hist = jax.tree_util.tree_map(np.asarray, result.history)
     active = np.asarray(hist.active)

@@ -179,6 +179,12 @@ def points_of_nodes(order: np.ndarray, start: np.ndarray, nodes: np.ndarray,
     return np.repeat(owners, size), order[idx]
 
 
+#: The fewest queries of one segment worth querying its k-d tree in threads (on every core): r88's
+#: segments of ~3k points each 34 → 22 ms per call; the filigree's hundreds of short segments
+#: were slower with threads.
+_QUERIES_PER_THREAD = 1024
+
+
 def segment_coordinates(nodes: np.ndarray, segments: list[np.ndarray], vertex_node: np.ndarray,
                         points: np.ndarray, spacing: float | None = None):
     """Each point's segment and normalised arc-length position ``t ∈ [0, 1]`` along it.
@@ -233,10 +239,8 @@ def segment_coordinates(nodes: np.ndarray, segments: list[np.ndarray], vertex_no
                 samples = pts[e] + u[:, None] * (pts[e + 1] - pts[e])
                 arc = np.concatenate([[0.0], np.cumsum(step)])
                 sarc = arc[e] + u * step[e]
-                # (Threads pay from a thousand queries on: a filigree's hundreds of short
-                # segments were slower with them.)
-                d, idx = cKDTree(samples).query(points[vs],
-                                                workers=-1 if len(vs) >= 1024 else 1)
+                d, idx = cKDTree(samples).query(
+                    points[vs], workers=-1 if len(vs) >= _QUERIES_PER_THREAD else 1)
                 t = sarc[idx] / total
         take = d < best_d[vs]
         best_d[vs[take]] = d[take]
