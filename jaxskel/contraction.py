@@ -297,10 +297,10 @@ def step(x, wl, wh, nb: lap.Neighbourhoods, p: ContractionParams, hierarchy=None
         # uses its square root in place of W_H.
         wh = jnp.sqrt(wh2)
 
-    w_rev = lap.reversed_weights(w, nb)
+    lt = lap.transpose_table(w, nb)
 
     def matvec(v):
-        return lap.apply_transpose(w, nb, wl2[:, None] * lap.apply(w, nb, v), w_rev) + \
+        return lap.apply_transpose(w, nb, wl2[:, None] * lap.apply(w, nb, v), lt) + \
             wh2[:, None] * v
 
     # Preconditioner: P⁻², P = W_H + W_L^½ (−L₊) W_L^½, with L₊ the Laplacian of the clamped

@@ -168,6 +168,48 @@ def one_ring_areas(x: jax.Array, nb: Neighbourhoods) -> jax.Array:
     return 0.5 * jnp.sum(_per_slot(jnp.repeat(area[:, None], 3, axis=1), nb), axis=(1, 2))
 
 
+class SlotTable(NamedTuple):
+    """A neighbour table laid out for :func:`gather_table`'s loop (a pytree; build with
+    :func:`slot_table`): ``table`` (trips, chunk, n) float and ``index`` (trips, chunk, n) int,
+    slot-major, padded with zero weights to ``trips · chunk`` slots.
+
+    Built once outside the loops that apply it: XLA's CPU backend does not hoist the transpose
+    out of nested while loops, and the multigrid cycles redid it in every product (at 10k
+    vertices about thirty transposes of an (n, 8) table and its indices per CG iteration,
+    22 µs each)."""
+
+    table: jax.Array
+    index: jax.Array
+
+
+def slot_table(table: jax.Array, index: jax.Array) -> SlotTable:
+    """:class:`SlotTable` of ``table`` (n, R) float and ``index`` (n, R) int: chunks of
+    ``GATHER_CHUNK`` slots, at least two trips (so that XLA keeps the loop)."""
+    table, index = jnp.asarray(table), jnp.asarray(index)
+    n, R = table.shape
+    chunk = min(C.GATHER_CHUNK, max(1, (R + 1) // 2))
+    trips = max(2, -(-R // chunk))
+    pad = trips * chunk - R
+    return SlotTable(jnp.pad(table, ((0, 0), (0, pad))).T.reshape(trips, chunk, n),
+                     jnp.pad(index, ((0, 0), (0, pad))).T.reshape(trips, chunk, n))
+
+
+def gather_table(st: SlotTable, x: jax.Array) -> jax.Array:
+    """``Σ_r table[:, r] · x[index[:, r]]`` (n, d) for a :class:`SlotTable`, reading ``x``
+    (m, d) from memory: a loop over the chunks, one gather per slot fused with its
+    multiply-add."""
+    trips, chunk, n = st.table.shape
+
+    def body(c, acc):
+        tc, ic = st.table[c], st.index[c]
+        for s in range(chunk):
+            acc = acc + tc[s][:, None] * x[ic[s]]
+        return acc
+
+    return jax.lax.fori_loop(0, trips, body,
+                             jnp.zeros((n,) + x.shape[1:], jnp.result_type(st.table, x)))
+
+
 def gather_sum(table: jax.Array, index: jax.Array, x: jax.Array,
                materialise: bool = True, about: jax.Array | None = None) -> jax.Array:
     """``Σ_r table[:, r] · x[index[:, r]]``, one gather per slot fused with its multiply-add;
@@ -185,8 +227,8 @@ def gather_sum(table: jax.Array, index: jax.Array, x: jax.Array,
         Row of ``x`` each slot reads.
     x : (m, d) float
     materialise : bool
-        Read ``x`` from memory: the slots run in a loop over chunks of ``GATHER_CHUNK`` (at
-        least two trips, so that XLA keeps the loop). Unrolled (``False``), XLA fuses the
+        Read ``x`` from memory: :func:`gather_table` of :func:`slot_table` (a caller applying
+        one table many times builds the latter once). Unrolled (``False``), XLA fuses the
         computation that produced ``x`` into each of the R gathers and runs it R times over,
         which made two chained multigrid products 10× slower than one. ``False`` is for an
         ``x`` that is already in memory or cheap to recompute (a CG iterate), where the
@@ -199,32 +241,18 @@ def gather_sum(table: jax.Array, index: jax.Array, x: jax.Array,
     (n, d) float
     """
     table, index, x = jnp.asarray(table), jnp.asarray(index), jnp.asarray(x)
-    n, R = table.shape
     if not materialise:
         def term(r):
             g = x[index[:, r]]
             return table[:, r, None] * (g if about is None else g - about)
 
         acc = term(0)
-        for r in range(1, R):
+        for r in range(1, table.shape[1]):
             acc = acc + term(r)
         return acc
     if about is not None:
         raise ValueError("laplacian.gather_sum: 'about' needs materialise=False.")
-    chunk = min(C.GATHER_CHUNK, max(1, (R + 1) // 2))
-    trips = max(2, -(-R // chunk))
-    pad = trips * chunk - R
-    t = jnp.pad(table, ((0, 0), (0, pad))).T.reshape(trips, chunk, n)
-    i = jnp.pad(index, ((0, 0), (0, pad))).T.reshape(trips, chunk, n)
-
-    def body(c, acc):
-        tc, ic = t[c], i[c]
-        for s in range(chunk):
-            acc = acc + tc[s][:, None] * x[ic[s]]
-        return acc
-
-    return jax.lax.fori_loop(0, trips, body,
-                             jnp.zeros((n,) + x.shape[1:], jnp.result_type(table, x)))
+    return gather_table(slot_table(table, index), x)
 
 
 def apply(w: jax.Array, nb: Neighbourhoods, x: jax.Array) -> jax.Array:
@@ -244,17 +272,23 @@ def reversed_weights(w: jax.Array, nb: Neighbourhoods) -> jax.Array:
     return _read_flat(w, nb.reverse)
 
 
+def transpose_table(w: jax.Array, nb: Neighbourhoods) -> SlotTable:
+    """The :class:`SlotTable` of ``Lᵀ``'s off-diagonal: the reversed weights
+    (:func:`reversed_weights`) over the ring."""
+    return slot_table(reversed_weights(w, nb), nb.ring)
+
+
 def apply_transpose(w: jax.Array, nb: Neighbourhoods, y: jax.Array,
-                    w_rev: jax.Array | None = None) -> jax.Array:
+                    table: SlotTable | None = None) -> jax.Array:
     """``Lᵀ y`` for ``y`` of shape (n, d): gathers over the ring with the reversed weights
-    (:func:`reversed_weights`, computed here unless given; a caller applying ``Lᵀ`` many times
-    for one ``w`` passes them).
+    (``table``, :func:`transpose_table`, computed here unless given; a caller applying ``Lᵀ``
+    many times for one ``w`` passes it).
 
     A segment sum over the slots computes the same sums in another order; on XLA's CPU backend
     it took 0.51-0.72 ms at 10k vertices (16 slots per row) where these gathers take 0.22 ms.
     """
-    w_rev = reversed_weights(w, nb) if w_rev is None else w_rev
-    return gather_sum(w_rev, nb.ring, y) - jnp.sum(w, axis=1)[:, None] * y
+    table = transpose_table(w, nb) if table is None else table
+    return gather_table(table, y) - jnp.sum(w, axis=1)[:, None] * y
 
 
 def normal_diagonal(w: jax.Array, nb: Neighbourhoods, wl2: jax.Array) -> jax.Array:

@@ -77,7 +77,7 @@ import numpy as np
 
 from .errors import InputError
 from .io import unique_values
-from .laplacian import gather_sum
+from .laplacian import SlotTable, gather_table, slot_table
 from .solve import SolveInfo, spd_solve
 
 #: Matching sweeps per pairwise round: each sweep matches every edge that is the heaviest free
@@ -225,9 +225,10 @@ class Levels(NamedTuple):
         Upper bound of the spectrum of ``D⁻¹A`` at each level (Gershgorin, ≤ 2).
     coarse_inverse : (n_L, n_L) float
         Inverse of the coarsest operator, symmetrised.
-    table : tuple of (n_l, R_l) float
-        Weight of each neighbour-table entry (``weight`` gathered through ``nbr_edge`` once, so
-        that each product with a level's operator gathers only the vector).
+    table : tuple of laplacian.SlotTable
+        Each level's neighbour table (``nbr``) with the weight of each entry (``weight``
+        gathered through ``nbr_edge`` once, so that each product with a level's operator
+        gathers only the vector), in the chunked layout of its products' loop.
     over : tuple of (m_l,) float
         Weight of each overflow entry (through ``over_edge``).
     """
@@ -700,7 +701,7 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
         a_ext = jnp.concatenate([a, jnp.zeros((1,), work)])
         tab = a_ext[h.nbr_edge[lvl]]
         over = a_ext[h.over_edge[lvl]]
-        tables.append(tab)
+        tables.append(slot_table(tab, h.nbr[lvl]))
         overs.append(over)
         deg = jnp.sum(tab, axis=1) + _overflow_sum(h, lvl, over)
         d = cl + deg
@@ -736,8 +737,8 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
     def cast(xs):
         return tuple(x.astype(dtype) for x in xs)
 
-    return Levels(h, cast(weights), cast(diags), cast(invs), cast(lams), inv_c, cast(tables),
-                  cast(overs))
+    return Levels(h, cast(weights), cast(diags), cast(invs), cast(lams), inv_c,
+                  tuple(SlotTable(t.table.astype(dtype), t.index) for t in tables), cast(overs))
 
 
 def _omega(lam):
@@ -778,7 +779,7 @@ def level_matvec(levels: Levels, lvl: int, x: jax.Array) -> jax.Array:
     """``A_l x`` for ``x`` (n_l, d): gathers over the table, a sorted segment sum over the
     overflow."""
     h = levels.hierarchy
-    off = gather_sum(levels.table[lvl], h.nbr[lvl], x) + _overflow_sum(
+    off = gather_table(levels.table[lvl], x) + _overflow_sum(
         h, lvl, levels.over[lvl][:, None] * x[h.over_nbr[lvl]])
     return levels.diag[lvl][:, None] * x - off
 
