@@ -175,6 +175,43 @@ def test_gather_sum_matches_dense_product_and_chains(slots, materialise, rng):
                                    dense @ x - table.sum(axis=1)[:, None] * about, atol=1e-12)
 
 
+@pytest.mark.parametrize("slots", [1, 3, 8, 11])
+def test_slot_table_layout_and_its_loop(slots, rng):
+    m, n = 50, 40
+    table = rng.normal(size=(n, slots))
+    index = rng.integers(0, m, size=(n, slots)).astype(np.int32)
+    st = lap.slot_table(table, index)
+    trips, chunk, rows = st.table.shape
+    assert st.index.shape == st.table.shape and rows == n
+    assert trips >= 2 and chunk <= lap.C.GATHER_CHUNK and trips * chunk >= slots
+    # Slot r of row i sits at (r // chunk, r % chunk, i); the padding slots weigh nothing.
+    flat_t = np.asarray(st.table).reshape(trips * chunk, n).T
+    flat_i = np.asarray(st.index).reshape(trips * chunk, n).T
+    np.testing.assert_array_equal(flat_t[:, :slots], table)
+    np.testing.assert_array_equal(flat_i[:, :slots], index)
+    assert (flat_t[:, slots:] == 0).all()
+    x = rng.normal(size=(m, 2))
+    dense = np.zeros((n, m))
+    np.add.at(dense, (np.repeat(np.arange(n), slots), index.ravel()), table.ravel())
+    np.testing.assert_allclose(jax.jit(lap.gather_table)(st, x), dense @ x, atol=1e-12)
+    # Built outside a compiled loop and applied inside it, as the multigrid cycles do.
+    sq = lap.slot_table(table, index % n)
+    dense_sq = np.zeros((n, n))
+    np.add.at(dense_sq, (np.repeat(np.arange(n), slots), (index % n).ravel()), table.ravel())
+    looped = jax.jit(lambda s, v: jax.lax.fori_loop(
+        0, 3, lambda _, y: 0.5 * lap.gather_table(s, y), v))(sq, x[:n])
+    np.testing.assert_allclose(looped, np.linalg.matrix_power(0.5 * dense_sq, 3) @ x[:n],
+                               atol=1e-12)
+
+
+def test_transpose_table_given_or_built(sphere, rng):
+    g, nb = sphere
+    w = lap.cotangent_weights(jnp.asarray(g.positions), nb)
+    y = jnp.asarray(rng.normal(size=(g.n, 3)))
+    given = lap.apply_transpose(w, nb, y, lap.transpose_table(w, nb))
+    np.testing.assert_array_equal(given, lap.apply_transpose(w, nb, y))
+
+
 def test_each_slot_names_the_face_corner_opposite_its_edge(sphere):
     g, nb = sphere
     faces, corner = np.asarray(nb.faces), np.asarray(nb.corner)
