@@ -2,7 +2,7 @@
 
 At the resolution ``skeletonize`` contracts (10k vertices at most), a CG iteration is some
 thirty sparse products on the finest multigrid level and about sixty on the next, each a
-gather of every slot of a padded neighbour table (``laplacian.gather_sum``). This script
+gather of every slot of a padded neighbour table (``laplacian.gather_table``). This script
 measures, on the quadruped r88 decimated to 10k vertices:
 
 * one finest-level product for 1, 2 and 3 right-hand sides (the contraction solves x, y and
@@ -67,12 +67,14 @@ def product_costs(repeat: int) -> list[dict]:
     n, width = index.shape
     rng = np.random.default_rng(0)
     table = jax.device_put(rng.random((n, width)).astype(np.float32) / width)
+    # Laid out once, outside the loop, as multigrid.setup does for the kernel's products.
+    st = lap.slot_table(table, index)
     calls = {}
     for d in (1, 2, 3):
         @jax.jit
         def chain(x):
             return jax.lax.fori_loop(
-                0, CHAIN, lambda _, y: 0.5 * (y - lap.gather_sum(table, index, y)), x)
+                0, CHAIN, lambda _, y: 0.5 * (y - lap.gather_table(st, y)), x)
 
         x = jax.device_put(rng.random((n, d)).astype(np.float32))
         chain(x).block_until_ready()

@@ -77,7 +77,7 @@ import numpy as np
 
 from .errors import InputError
 from .io import unique_values
-from .laplacian import SlotTable, gather_table, slot_table
+from .laplacian import gather_table, slot_table
 from .solve import SolveInfo, spd_solve
 
 #: Matching sweeps per pairwise round: each sweep matches every edge that is the heaviest free
@@ -701,7 +701,7 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
         a_ext = jnp.concatenate([a, jnp.zeros((1,), work)])
         tab = a_ext[h.nbr_edge[lvl]]
         over = a_ext[h.over_edge[lvl]]
-        tables.append(slot_table(tab, h.nbr[lvl]))
+        tables.append(slot_table(tab.astype(dtype), h.nbr[lvl]))
         overs.append(over)
         deg = jnp.sum(tab, axis=1) + _overflow_sum(h, lvl, over)
         d = cl + deg
@@ -737,8 +737,8 @@ def setup(h: Hierarchy, w: jax.Array, c: jax.Array) -> Levels:
     def cast(xs):
         return tuple(x.astype(dtype) for x in xs)
 
-    return Levels(h, cast(weights), cast(diags), cast(invs), cast(lams), inv_c,
-                  tuple(SlotTable(t.table.astype(dtype), t.index) for t in tables), cast(overs))
+    return Levels(h, cast(weights), cast(diags), cast(invs), cast(lams), inv_c, tuple(tables),
+                  cast(overs))
 
 
 def _omega(lam):
