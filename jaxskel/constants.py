@@ -112,6 +112,9 @@ SECTION_ITERATIONS = 6
 #: half-width (a limb's nodes inside the body it joins see the body's section; centring them
 #: there folds the limb's chain).
 SECTION_JUNCTION = 1.5
+#: Rounds of curve.unfold; each takes out at most every third chain node, so a handful clears
+#: the zigzags the stages before it leave.
+UNFOLD_ROUNDS = 8
 #: A limb's tip is centred across the chain behind it only where that chain is straight: its last
 #: two chords within arccos(0.98) = 11 degrees of each other (the capsule's: 0.9994 and 0.9999;
 #: the bumps of libigl's bumpy, whose tips bend: 0.82-0.93).

@@ -996,6 +996,120 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
     return out, info
 
 
+def unfold(skel: Skeleton, points: np.ndarray, tree=None,
+           rounds: int = C.UNFOLD_ROUNDS) -> tuple[Skeleton, int]:
+    """Take out the chain nodes at which the chain turns back on itself (folds).
+
+    A fold is a degree-2 node whose two neighbours lie on the same side of it, the chain
+    turning by more than a right angle (:func:`jaxskel.quality.fold_count`): a node left off
+    its chain by the surgery, where a thin limb joins a thick body, or one that the centring
+    and containment stages moved sideways by more than its edges are long. Such a node goes
+    (its vertices to the nearer neighbour) and its neighbours are joined, where the chord
+    between them meets no face of ``tree``; the sharpest folds first, no two neighbours in
+    one round, for up to ``rounds`` rounds. A fold whose neighbours are already joined is a
+    loop of three nodes and stays, as does one whose chord would leave the model.
+
+    Departure: Au et al. and the seed do not smooth chains after the embedding refinement;
+    their chains are coarse (one node per surgery cluster). Here densification and the
+    section centring give chains a node per radius or so, on which a sideways error of half a
+    radius is a fold.
+
+    Parameters
+    ----------
+    skel : Skeleton
+    points : (N, 3)
+        The input vertices (the vertex mapping moves with the removed nodes).
+    tree : :class:`jaxskel.bvh.FaceTree`, optional
+        The closed mesh, in the skeleton's units; without it every chord counts as clear.
+    rounds : int
+
+    Returns
+    -------
+    skeleton : Skeleton
+        Without vertex coordinates (``coordinates=False``).
+    removed : int
+        Number of nodes taken out.
+    """
+    g = _Graph(skel.nodes, skel.edges, skel.vertex_node, skel.radii)
+    removed = 0
+    for _ in range(rounds):
+        folds = []
+        for i in np.flatnonzero(g.alive):
+            if len(g.adj[i]) != 2:
+                continue
+            a, b = sorted(g.adj[i])
+            if b in g.adj[a]:
+                continue  # a triangle: joining a and b would open its loop
+            u, w = g.nodes[a] - g.nodes[i], g.nodes[b] - g.nodes[i]
+            dot = float(u @ w)
+            if dot > 0.0:
+                folds.append((-dot / max(float(np.linalg.norm(u) * np.linalg.norm(w)), 1e-300),
+                              int(i), a, b))
+        if not folds:
+            break
+        folds.sort()
+        ends = np.array([[a, b] for _, _, a, b in folds], dtype=np.int64)
+        clear = (np.ones(len(folds), bool) if tree is None else
+                 clear_segments(tree, g.nodes[ends[:, 0]], g.nodes[ends[:, 1]]))
+        blocked: set[int] = set()
+        done = 0
+        for (_, i, a, b), ok in zip(folds, clear.tolist(), strict=True):
+            if not ok or blocked & {i, a, b}:
+                continue
+            near = a if np.linalg.norm(g.nodes[i] - g.nodes[a]) <= \
+                np.linalg.norm(g.nodes[i] - g.nodes[b]) else b
+            g.remove(i, near)
+            g.adj[a].add(b)
+            g.adj[b].add(a)
+            blocked |= {i, a, b}
+            done += 1
+        removed += done
+        if not done:
+            break
+    if not removed:
+        return skel, 0
+    n, e, vn, _ = g.result()
+    return Skeleton.from_graph(n, e, vn, points, coordinates=False), removed
+
+
+def _folded(nodes: np.ndarray, half: np.ndarray, first: np.ndarray, at: np.ndarray
+            ) -> np.ndarray:
+    """Whether the chain folds at each degree-2 node of ``at``: its two neighbours (rows
+    ``first[at]`` and ``first[at] + 1`` of the sorted half-edges ``half``) lie on the same side
+    of it, the angle between them acute (:func:`jaxskel.quality.fold_count`)."""
+    a, b = half[first[at], 1], half[first[at] + 1, 1]
+    return np.einsum("kd,kd->k", nodes[a] - nodes[at], nodes[b] - nodes[at]) > 0.0
+
+
+def _without_new_folds(nodes, half, first, deg, mid, target, accept) -> np.ndarray:
+    """``accept`` (over ``mid``) less the moves to ``target`` that fold the chain at a
+    degree-2 node (the moved node or a neighbour) that did not fold before: a node pushed
+    sideways by more than about half its edges' length turns the chain back on itself. A
+    rejected move can unblock others, and another can block one, so this repeats until no
+    accepted move folds a chain (each round only rejects, so it ends)."""
+    accept = accept.copy()
+    chain = np.flatnonzero(deg == 2)
+    before = np.zeros(len(nodes), bool)
+    before[chain] = _folded(nodes, half, first, chain)
+    slot = np.full(len(nodes), -1)
+    slot[mid] = np.arange(len(mid))
+    while accept.any():
+        trial = nodes.copy()
+        trial[mid[accept]] = target[accept]
+        new = np.zeros(len(nodes), bool)
+        new[chain] = _folded(trial, half, first, chain) & ~before[chain]
+        if not new.any():
+            break
+        bad = np.flatnonzero(new)
+        # The folded node and its neighbours: any of them that moved is to blame.
+        blame = np.concatenate([bad, half[first[bad], 1], half[first[bad] + 1, 1]])
+        blame = slot[blame[slot[blame] >= 0]]
+        if not accept[blame].any():
+            break
+        accept[blame] = False
+    return accept
+
+
 def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 4,
                        iterations: int = C.SECTION_ITERATIONS,
                        axes: np.ndarray | None = None) -> tuple[Skeleton, int]:
@@ -1128,6 +1242,7 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
         after = cast(target, dirs)[0]
         accept = (tn > 0) & np.isfinite(asym) & (after < asym) & tree.inside(target) & \
             (gap > C.SECTION_JUNCTION * width)
+        accept = _without_new_folds(nodes, half, first, deg, mid, target, accept)
         nodes[mid[accept]] = target[accept]
         moved[mid[accept]] = True
         step = np.where(accept, step, 0.5 * step)
@@ -1140,4 +1255,4 @@ def centre_in_sections(skel: Skeleton, tree, points: np.ndarray, n_pairs: int = 
 
 __all__ = ["centre_in_sections", "clear_segments", "collapse_small_loops", "contain",
            "cut_redundant_loops", "densify", "inside_paths", "inward_midpoints", "merge_close",
-           "prune_twigs", "recentre", "segment_skeleton", "trace_segments"]
+           "prune_twigs", "recentre", "segment_skeleton", "trace_segments", "unfold"]

@@ -102,9 +102,16 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, max_vertices: int
         if target >= len(vertices):
             return None
         # On a closed triangle mesh F ≈ 2V; aim the face count at twice the vertex target.
+        # A mesh just above the cap can have fewer faces than that (10,002 vertices on 19,994
+        # faces after cleaning): it is already as small as the target, so it is kept whole.
         count = int(2 * target)
-        v2, f2, collapses = fast_simplification.simplify(
-            vertices, faces.astype(np.int32), target_count=count, return_collapses=True)
+        if count >= len(faces):
+            return None
+        try:
+            v2, f2, collapses = fast_simplification.simplify(
+                vertices, faces.astype(np.int32), target_count=count, return_collapses=True)
+        except ValueError:  # the simplifier refuses its target: try the next one
+            continue
         _, _, mapping = fast_simplification.replay_simplification(
             vertices, faces.astype(np.int32), collapses)
         v2, f2, mapping = _drop_fins(np.asarray(v2, dtype=np.float64),
@@ -120,6 +127,6 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, max_vertices: int
             # triangles are removed later by the graph's own cleaning.
             return v2, f2, mapping
     warnings.warn(
-        f"jaxskel: decimating the {len(vertices)}-vertex mesh changed its topology; "
-        "contracting at full resolution.", ContractionWarning, stacklevel=3)
+        f"jaxskel: no decimation of the {len(vertices)}-vertex mesh reached its target and kept "
+        "its topology; contracting at full resolution.", ContractionWarning, stacklevel=3)
     return None

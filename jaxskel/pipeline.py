@@ -27,6 +27,7 @@ from .curve import (
     prune_twigs,
     recentre,
     segment_skeleton,
+    unfold,
 )
 from .meshgraph import MeshGraph, canonical, from_read, load, vertex_normals
 from .quality import euler_genus
@@ -274,6 +275,8 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
             (n, e, vn, _), info["cut_chains"] = cut_redundant_loops(
                 centred.nodes, centred.edges, centred.vertex_node, centred.radii, loops)
             centred = Skeleton.from_graph(n, e, vn, points, coordinates=False)
+    centred, info["unfolded_nodes"] = unfold(centred, points,
+                                             solid[0] if solid is not None else None)
     return centred
 
 

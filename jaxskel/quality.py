@@ -9,6 +9,8 @@ quality is measured"):
 - centredness asymmetry ``|d+ - d-| / (d+ + d-)`` of opposite rays cast perpendicular to the
   skeleton at each sample (0 is perfectly centred);
 - reliability (seed §3.3.1): share of surface-point-to-node segments that stay inside the mesh;
+- uncovered: area share of the surface farther from the skeleton than its own inward thickness
+  (a limb without a branch shows here);
 - for figures with known axes: distance to the true axis over the local radius, and coverage.
 
 Geometric queries (generalised winding number, first ray hit) run against the bounding-volume
@@ -36,6 +38,7 @@ __all__ = [
     "genus",
     "inside",
     "inside_fraction",
+    "inward_thickness",
     "is_closed_manifold",
     "junction_count",
     "leaf_count",
@@ -45,6 +48,7 @@ __all__ = [
     "reliability",
     "sample_edges",
     "summarize",
+    "uncovered",
     "winding_number",
 ]
 
@@ -905,6 +909,97 @@ def axis_coverage(points, axes, radii, tol: float = 1.0) -> float:
     return float(np.sum(weight * covered) / weight.sum())
 
 
+def inward_thickness(vertices, faces) -> np.ndarray:
+    """Distance from each vertex to the first face hit by a ray along its inward normal.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Mesh vertex positions.
+    faces : (F, 3) int
+        Triangles of a closed mesh, either orientation (an inward-facing file is turned).
+
+    Returns
+    -------
+    (n,) float
+        Thickness in the mesh's units; ``inf`` where the ray leaves through no face (a vertex of
+        no face, or a hole) and 0 where the vertex has no normal.
+
+    Notes
+    -----
+    Only faces that the ray leaves through count (their outward normal along the ray), so the
+    ray passes the faces around its own vertex; this is the thickness the reference notes use
+    for the uncovered figure.
+    """
+    from .meshgraph import vertex_normals
+
+    v, f = _mesh("inward_thickness", vertices, faces)
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    volume = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0
+    side = 1.0 if volume >= 0 else -1.0
+    inward = -side * vertex_normals(v, f)
+    has = np.linalg.norm(inward, axis=1) > 0.5
+    t = np.zeros(len(v))
+    if np.any(has):
+        tree = FaceTree(v, f)
+        t[has] = tree.first_hit(v[has], inward[has], np.full(int(has.sum()), np.inf),
+                                facing=np.full(len(f), side))[0]
+    return t
+
+
+def uncovered(vertices, faces, nodes, edges, spacing: float | None = None) -> float:
+    """Area share of the surface that lies farther from the skeleton than its own thickness.
+
+    A vertex is uncovered when its distance to the nearest point of the skeleton's edges is
+    larger than its inward thickness (:func:`inward_thickness`): a limb, ear or tail that has no
+    branch is measured from the body's chain, farther than the limb is thick. Each vertex
+    weighs a third of the area of its faces. A flat part is uncovered for every curve skeleton,
+    so the figure is compared between skeletons of the same mesh.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Mesh vertex positions.
+    faces : (F, 3) int
+        Triangles of a closed mesh.
+    nodes : (K, 3) float
+        Skeleton node positions, in the mesh's units.
+    edges : (E, 2) int
+        Skeleton edges.
+    spacing : float, optional
+        The distance to the skeleton is taken to points sampled along its edges at this spacing
+        (default: 0.25% of the bounding-box diagonal), which overestimates it by at most half the
+        spacing.
+
+    Returns
+    -------
+    float in [0, 1]
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> c = trimesh.creation.capsule(height=4.0, radius=0.5).subdivide_to_size(0.2)
+    >>> uncovered(c.vertices, c.faces, [[0, 0, -2], [0, 0, 2]], [[0, 1]])
+    0.0
+    >>> 0.3 < uncovered(c.vertices, c.faces, [[0, 0, -2], [0, 0, 0]], [[0, 1]]) < 0.4  # half lost
+    True
+    """
+    v, f = _mesh("uncovered", vertices, faces)
+    if spacing is None:
+        spacing = 0.25 * _SPACING_RELATIVE * max(_diagonal(v), _TINY)
+    points = _skeleton_samples("uncovered", v, nodes, edges, spacing)[0]
+    samples = np.concatenate([points, _points("nodes", "uncovered", nodes)])
+    gap = cKDTree(samples).query(v)[0]
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
+                                axis=1)
+    weight = np.zeros(len(v))
+    for c in range(3):
+        np.add.at(weight, f[:, c], area / 3.0)
+    if weight.sum() <= 0:
+        return 0.0
+    return float(np.sum(weight * (gap > inward_thickness(v, f))) / weight.sum())
+
+
 # --- everything at once ----------------------------------------------------------------------
 def summarize(vertices, faces, nodes, edges, spacing: float | None = None) -> dict:
     """All quality figures of a skeleton that need no ground truth.
@@ -926,7 +1021,8 @@ def summarize(vertices, faces, nodes, edges, spacing: float | None = None) -> di
     -------
     dict
         ``n_nodes``, ``n_edges`` (simple graph), ``cycle_rank``, ``leaves``, ``junctions``,
-        ``folds`` (:func:`fold_count`), ``inside`` (fraction), ``median_centredness``, and
+        ``folds`` (:func:`fold_count`), ``uncovered`` (:func:`uncovered`, closed meshes,
+        else ``None``), ``inside`` (fraction), ``median_centredness``, and
         ``genus`` when the mesh is closed (see :func:`is_closed_manifold`), else ``None``.
 
     Examples
@@ -951,6 +1047,7 @@ def summarize(vertices, faces, nodes, edges, spacing: float | None = None) -> di
         "leaves": leaf_count(len(x), simple),
         "junctions": junction_count(len(x), simple),
         "folds": fold_count(x, simple),
+        "uncovered": uncovered(v, f, x, simple) if closed else None,
         "inside": float(np.mean(is_in)),
         "median_centredness": float(np.median(values[valid])) if np.any(valid) else 1.0,
         "genus": euler_genus(f) if closed else None,

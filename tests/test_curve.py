@@ -484,3 +484,52 @@ def test_centre_in_sections_keeps_a_limb_tip_on_the_limb_line():
     off = out.nodes - a
     lateral = np.linalg.norm(off - (off @ axis)[:, None] * axis, axis=1)
     assert lateral.max() < 0.05 * r
+
+
+def test_unfold_takes_out_the_node_where_a_chain_turns_back():
+    from jaxskel.curve import unfold
+    from jaxskel.quality import fold_count
+
+    # A straight chain along x whose node 3 was pulled back behind node 2 (a zigzag).
+    nodes = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [1.5, 0.8, 0], [3, 0, 0], [4, 0, 0]])
+    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 4], [4, 5]])
+    axis = np.array([[0.0, 0, 0], [4, 0, 0]])
+    points = _tube_points(axis, per=24)
+    vn = np.argmin(np.linalg.norm(points[:, None] - nodes[None], axis=2), axis=1)
+    skel = Skeleton.from_graph(nodes, edges, vn, points)
+    assert fold_count(nodes, edges) >= 1
+    out, removed = unfold(skel, points)
+    assert removed == 1 and len(out.nodes) == 5
+    assert fold_count(out.nodes, out.edges) == 0
+    assert len(out.leaves) == 2 and out.cycle_rank == 0
+    # The removed node's vertices went to a neighbour; every vertex is still mapped.
+    assert out.vertex_node.min() >= 0 and out.vertex_node.max() < 5
+
+
+def test_unfold_keeps_a_loop_of_three_and_a_fold_whose_chord_leaves_the_model():
+    import jaxskel
+    from jaxskel.curve import unfold
+
+    # A triangle loop: every node folds (60° corners), but joining two of them opens the loop.
+    tri = np.array([[0.0, 0, 0], [1, 0, 0], [0.5, 0.8, 0]])
+    edges = np.array([[0, 1], [1, 2], [2, 0]])
+    skel = Skeleton.from_graph(tri, edges, np.arange(3), tri)
+    out, removed = unfold(skel, tri)
+    assert removed == 0 and out.cycle_rank == 1
+    # A U-shaped tube whose chain turns back at its bottom: the chord between the two arms
+    # crosses the gap between them, outside the model, so the turn stays.
+    from jaxskel import shapes
+
+    def sdf(p):
+        arms = [([0, 2, 0], [0, 0, 0]), ([0, 0, 0], [0.6, 0, 0]), ([0.6, 0, 0], [0.6, 2, 0])]
+        return np.min([shapes.capsule_sdf(p, a, b, 0.2) for a, b in arms], axis=0)
+
+    v, f = shapes.implicit_mesh(sdf, [-0.4, -0.4, -0.4], [1.0, 2.4, 0.4], 48)
+    g = jaxskel.load((v, f))
+    nodes = np.array([[0.0, 1.5, 0], [0.3, 0.0, 0], [0.6, 1.5, 0]])
+    assert g.face_tree().inside(nodes).all()
+    path = np.array([[0, 1], [1, 2]])
+    vn = np.argmin(np.linalg.norm(v[:, None] - nodes[None], axis=2), axis=1)
+    skel = Skeleton.from_graph(nodes, path, vn, v)
+    _, removed = unfold(skel, v, g.face_tree())
+    assert removed == 0

@@ -80,3 +80,61 @@ def test_the_subdivided_camel_decimates_to_the_cap():
     g = build(v, f, max_vertices=10_000)
     assert g.report["decimated_from"] == len(v) and g.n <= 10_100
     assert g.report["closed"] and jaxskel.quality.genus(g.faces, g.n) == 0
+
+
+def _ellipsoid(rings: int, sectors: int):
+    """A closed UV ellipsoid of ``rings * sectors + 2`` vertices and ``2 * rings * sectors``
+    faces (poles included), long along x."""
+    theta = np.pi * np.arange(1, rings + 1) / (rings + 1)
+    phi = 2 * np.pi * np.arange(sectors) / sectors
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    body = np.stack([3.0 * np.cos(t), np.sin(t) * np.cos(p), np.sin(t) * np.sin(p)], -1)
+    v = np.concatenate([[[3.0, 0, 0]], body.reshape(-1, 3), [[-3.0, 0, 0]]])
+    ring = lambda i: 1 + i * sectors + np.arange(sectors)  # noqa: E731
+    nxt = lambda a: np.roll(a, -1)  # noqa: E731
+    f = [np.stack([np.zeros(sectors, int), nxt(ring(0)), ring(0)], 1)]
+    for i in range(rings - 1):
+        a, b = ring(i), ring(i + 1)
+        f += [np.stack([a, nxt(a), b], 1), np.stack([nxt(a), nxt(b), b], 1)]
+    last = ring(rings - 1)
+    f.append(np.stack([last, nxt(last), np.full(sectors, len(v) - 1)], 1))
+    return v, np.concatenate(f)
+
+
+def _torus_grid(a: int, b: int):
+    t = trimesh.creation.torus(1.0, 0.3, major_sections=a, minor_sections=b)
+    return np.asarray(t.vertices), np.asarray(t.faces)
+
+
+@pytest.mark.parametrize("make, n, faces", [
+    (lambda: _torus_grid(100, 100), 10_000, 20_000),
+    (lambda: _ellipsoid(99, 101), 10_001, 19_998),
+    (lambda: _ellipsoid(100, 100), 10_002, 20_000),
+])
+def test_meshes_at_and_just_above_the_cap_load_whole(make, n, faces):
+    # F ≈ 2V puts the face target of a mesh just above the cap at or above its own face count:
+    # such a mesh is as small as the target already and is kept at full resolution.
+    v, f = make()
+    assert (len(v), len(f)) == (n, faces)
+    g = build(v, f, max_vertices=10_000)
+    assert g.n == n and "decimated_from" not in g.report and g.report["closed"]
+
+
+def test_a_mesh_just_above_the_cap_skeletonizes():
+    v, f = _ellipsoid(100, 100)
+    s = jaxskel.skeletonize((v, f))
+    assert s.vertex_node.shape == (len(v),) and s.vertex_node.min() >= 0
+    assert np.isfinite(s.nodes).all() and s.cycle_rank == 0
+
+
+def test_a_decimation_that_cannot_reach_its_target_keeps_full_resolution(monkeypatch):
+    fs = pytest.importorskip("fast_simplification")
+
+    def refuse(*args, **kwargs):
+        raise ValueError("`target_count` must be less than the number of faces")
+
+    monkeypatch.setattr(fs, "simplify", refuse)
+    v, f = _fine_torus()
+    with pytest.warns(ContractionWarning, match="full resolution"):
+        g = build(v, f, max_vertices=2000)
+    assert g.n == len(v) and "decimated_from" not in g.report

@@ -288,3 +288,31 @@ def test_summarize_torus_circle(torus):
     # An open mesh has no genus.
     s = quality.summarize(torus.vertices, torus.faces[1:], nodes, edges)
     assert s["genus"] is None
+
+
+def test_inward_thickness_is_the_diameter_of_a_sphere_either_orientation(sphere):
+    t = quality.inward_thickness(sphere.vertices, sphere.faces)
+    np.testing.assert_allclose(t, 2.0, atol=0.01)
+    flipped = quality.inward_thickness(sphere.vertices, sphere.faces[:, ::-1])
+    np.testing.assert_allclose(flipped, t)
+
+
+def test_uncovered_sees_a_missing_limb():
+    # A capsule along z (length 5, radius 0.5) with a side arm along x from its middle.
+    from jaxskel import shapes
+
+    def sdf(p):
+        body = shapes.capsule_sdf(p, [0, 0, -2], [0, 0, 2], 0.5)
+        return np.minimum(body, shapes.capsule_sdf(p, [0, 0, 0], [2.5, 0, 0], 0.3))
+
+    v, f = shapes.implicit_mesh(sdf, [-0.7, -0.7, -2.7], [3.0, 0.7, 2.7], 40)
+    body = [[0, 0, -2], [0, 0, 0], [0, 0, 2]]
+    full = quality.uncovered(v, f, body + [[2.5, 0, 0]], [[0, 1], [1, 2], [1, 3]])
+    lost = quality.uncovered(v, f, body, [[0, 1], [1, 2]])
+    assert full < 0.01
+    assert 0.1 < lost < 0.4  # the arm's share of the area, less its root
+    # Units and vertex order do not matter.
+    perm = np.random.default_rng(RNG_SEED).permutation(len(v))
+    inv = np.argsort(perm)
+    assert quality.uncovered(3.0 * v[perm], inv[f], 3.0 * np.array(body), [[0, 1], [1, 2]]) \
+        == pytest.approx(lost, abs=1e-9)
