@@ -4,8 +4,11 @@ side by side on the same meshes, in one run.
 Meshes: every closed manifold mesh of ``../shared/data`` (up to ``--max-vertices``) and the
 generated figures of :mod:`jaxskel.shapes`, whose limb counts and genus are known. Figures, per
 REFERENCE.md: cycle rank against genus, leaves against limbs, inside fraction, median
-centredness asymmetry, every vertex mapped, no NaN; and the folds of the chains
-(:func:`jaxskel.quality.fold_count`), which the centredness does not see.
+centredness asymmetry, every vertex mapped, no NaN; the folds of the chains
+(:func:`jaxskel.quality.fold_count`), which the centredness does not see; the uncovered share
+of the surface (:func:`jaxskel.quality.uncovered`), where a lost limb shows; and jaxskel's area
+ratio when its contraction stopped. The summary compares jaxskel with CGAL mesh by mesh:
+uncovered within CGAL's + 0.02, leaves against CGAL's, folds per real mesh.
 
     python benchmarks/skeleton_quality.py [--no-skeletor] [--max-vertices 15000] [--json out.json]
         [--draws 3]
@@ -86,6 +89,7 @@ def run_jaxskel(vertices, faces, params=None):
     return {"nodes": s.nodes, "edges": s.edges, "vertex_node": s.vertex_node,
             "seconds": time.perf_counter() - t,
             "iterations": s.diagnostics["contraction_iterations"],
+            "area_ratio": s.diagnostics["area_ratio"][-1],
             "cg": int(np.sum(s.diagnostics["cg_iterations"]))}
 
 
@@ -95,10 +99,35 @@ def score(vertices, faces, result) -> dict:
     row["mapped"] = float(np.mean(vn >= 0))
     row["finite"] = bool(np.isfinite(result["nodes"]).all())
     row["seconds"] = result["seconds"]
-    for key in ("iterations", "cg"):
+    for key in ("iterations", "cg", "area_ratio"):
         if key in result:
             row[key] = result[key]
     return row
+
+
+def _fmt(x) -> str:
+    return "" if x is None else f"{x:.3f}"
+
+
+def against_cgal(by: dict) -> None:
+    """jaxskel against CGAL on the real meshes both ran: uncovered, leaves, folds."""
+    real = [m for m, d in by.items() if "jaxskel" in d and "cgal" in d
+            and not m.startswith("shapes.")]
+    if not real:
+        return
+    j = [by[m]["jaxskel"] for m in real]
+    c = [by[m]["cgal"] for m in real]
+    within = [m for m, a, b in zip(real, j, c, strict=True)
+              if a["uncovered"] is not None and a["uncovered"] <= b["uncovered"] + 0.02]
+    fewer = [f"{m.split('/')[-1]} {a['leaves']}/{b['leaves']}"
+             for m, a, b in zip(real, j, c, strict=True) if a["leaves"] < b["leaves"]]
+    more = sum(a["leaves"] > b["leaves"] for a, b in zip(j, c, strict=True))
+    stopped = sum((a.get("area_ratio") or 1.0) <= 0.05 for a in j)
+    print(f"- jaxskel vs cgal on {len(real)} real meshes: uncovered within CGAL's + 0.02 on "
+          f"{len(within)}; leaves fewer than CGAL's on {len(fewer)} ({', '.join(fewer)}), more "
+          f"on {more}; folds {sum(a['folds'] for a in j)} against {sum(b['folds'] for b in c)} "
+          f"({sum(a['folds'] for a in j) / len(j):.2f} per mesh); contraction stopped at area "
+          f"ratio <= 0.05 on {stopped}")
 
 
 def main(argv=None) -> int:
@@ -133,7 +162,7 @@ def main(argv=None) -> int:
           f"python {platform.python_version()}", flush=True)
     rows = []
     header = ("| mesh | V | genus | limbs | peer | time s | cycle rank | leaves | inside | "
-              "centredness | folds | mapped |")
+              "centredness | folds | uncovered | area ratio | mapped |")
     print(header)
     print("|---" * (header.count("|") - 1) + "|")
     for label, v, f, genus, limbs in cases:
@@ -145,7 +174,7 @@ def main(argv=None) -> int:
             if not res:
                 rows.append({"mesh": label, "peer": name, "skipped": res.reason})
                 print(f"| {label} | {len(v)} | {genus} | {limbs if limbs is not None else ''} | "
-                      f"{name} | – | skipped: {res.reason[:40]} | | | | | |", flush=True)
+                      f"{name} | – | skipped: {res.reason[:40]} | | | | | | | |", flush=True)
                 continue
             row = {"mesh": label, "peer": name, "vertices": len(v), "genus": genus,
                    "limbs": limbs, **score(v, f, res)}
@@ -153,6 +182,7 @@ def main(argv=None) -> int:
             print(f"| {label} | {len(v)} | {genus} | {limbs if limbs is not None else ''} | "
                   f"{name} | {row['seconds']:.2f} | {row['cycle_rank']} | {row['leaves']} | "
                   f"{row['inside']:.3f} | {row['median_centredness']:.3f} | {row['folds']} | "
+                  f"{_fmt(row['uncovered'])} | {_fmt(row.get('area_ratio'))} | "
                   f"{row['mapped']:.3f} |", flush=True)
 
     print("\n## Summary")
@@ -200,6 +230,7 @@ def main(argv=None) -> int:
                                for m in common])
             print(f"- jaxskel vs {other} on {len(common)} common meshes: centredness no worse "
                   f"on {better}; median time ratio jaxskel/{other} {ratio:.2f}")
+    against_cgal(by)
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1, default=float))
     return 0

@@ -69,8 +69,11 @@ POSE_FRAME_NEIGHBOURS = 8
 
 # --- skeleton construction (skeleton.py) ---------------------------------------------------------
 #: A leaf branch shorter than this multiple of the radius at the junction it hangs from is a bump,
-#: not a limb, and is pruned.
-TWIG_RELATIVE = 1.6
+#: not a limb, and is pruned. (1.6 pruned real limbs that contracted short: two of teddy's six
+#: limbs, six of the real cow's 23 branches; 0.6 keeps them, and the generated figures keep
+#: their limb counts.) The stubs a loop cut leaves (curve.contain) go by CUT_STUB_RELATIVE.
+TWIG_RELATIVE = 0.6
+CUT_STUB_RELATIVE = 1.6
 #: Nodes closer than this fraction of their radius are merged.
 MERGE_RELATIVE = 0.25
 #: A cloud's triangulation D is trusted as a solid for centring and containment when this fraction
@@ -112,6 +115,26 @@ SECTION_ITERATIONS = 6
 #: half-width (a limb's nodes inside the body it joins see the body's section; centring them
 #: there folds the limb's chain).
 SECTION_JUNCTION = 1.5
+#: limbs.grow_limbs: a part of the surface farther from the skeleton than it is thick gets a
+#: branch when it holds at least LIMB_MIN_AREA of the surface area (a stubby leg of a cow toy:
+#: 1-2%; the rounding of a box's corner: below 0.1%) and the branch covers LIMB_COVER of it (a
+#: limb's axis covers all of it, a curve through a flat ear a strip) and the section across its
+#: outer part is at most LIMB_ASPECT times as wide as thick (the grown legs, ears and arms of
+#: spot, cheburashka and the octopus: 1.1-1.4; the rim of a generated palm 2.7-9.2, a bar between
+#: two holes of a holed plate 2.1, the fins of libigl's screwdriver handle 2.2-11); at
+#: most LIMB_MOST branches, distances to the skeleton sampled LIMB_SPACING of the diagonal apart.
+LIMB_MIN_AREA = 0.005
+LIMB_COVER = 0.5
+LIMB_ASPECT = 2.0
+#: ... and a part whose farthest vertex lies less than LIMB_REACH times its median thickness from
+#: the skeleton is a body's end, not a limb (a thick holed plate's ends: 1.2-1.3; the stubby legs
+#: of spot 1.7, cheburashka's feet 2.0).
+LIMB_REACH = 1.5
+LIMB_MOST = 32
+LIMB_SPACING = 0.0025
+#: The tip of a grown limb: the part's vertices within this fraction of its largest distance
+#: to the skeleton.
+LIMB_TIP_SPREAD = 0.05
 #: Rounds of curve.unfold; each takes out at most every third chain node, so a handful clears
 #: the zigzags the stages before it leave.
 UNFOLD_ROUNDS = 8
@@ -132,6 +155,10 @@ SDF_RINGS = 5
 #: ``--sdf`` use. The seed gives no value; measured on the C- and S-shaped extrusions and the
 #: figures (benchmarks/sdf_quality.py).
 SDF_WC = 4.0
+#: ContractionParams.with_sdf's iteration budget: with the centring term a wall contracts into
+#: its medial sheet, whose area then falls by under 1% an iteration (the generated C-shaped wall:
+#: 0.634, 0.631, ..., 0.610 after 8, 0.591 after 16), and the sheet's complex gains holes.
+SDF_MAX_ITERATIONS = 8
 
 # --- skeleton sheets (sheet.py) ------------------------------------------------------------------
 #: Contracted neighbours whose original normals decide whether a vertex lies on a two-sided sheet.
@@ -153,6 +180,9 @@ SHEET_CELL = 0.2
 #: across the curve (RMS, the middle principal axis) over more than this fraction of SDF/2: the
 #: parts that did not contract.
 GROUP_SPREAD = 0.25
+#: pipeline.uncontracted: a node whose contracted vertices spread across the curve by more than
+#: this fraction of its radius did not contract to a curve there.
+UNCONTRACTED_SPREAD = 0.25
 #: Reliable mapping (visibility.py): nearest skeleton nodes tried for a vertex that does not see
 #: its own node.
 VISIBLE_CANDIDATES = 8

@@ -31,7 +31,7 @@ from .errors import ContractionWarning
 from .solve import SolveInfo, fixed_pcg, spd_solve
 
 #: Why a contraction stopped (``ContractionResult.reason``).
-REASONS = ("running", "volume", "area", "max_iterations", "unstable", "stalled")
+REASONS = ("running", "volume", "area", "max_iterations", "unstable", "stalled", "slow")
 #: Values of ``ContractionParams.preconditioner``.
 PRECONDITIONERS = ("auto", "multigrid", "jacobi")
 #: Values of ``ContractionParams.dtype``.
@@ -63,10 +63,14 @@ class ContractionParams:
     Attributes
     ----------
     wl0 : float
-        Initial contraction weight, *relative*: ``W_L⁰ = wl0 / h²`` with ``h²`` the mean face
-        area of the normalised mesh (RMS radius 1). Departs from Au et al.'s ``10⁻³√A``, which
-        depends on the mesh's units; this form depends on neither units nor resolution, because
-        the cotangent Laplacian of a tube of radius r scales like ``h²/r²``.
+        Initial contraction weight, *relative*: ``W_L⁰ = wl0 ρ² / h²`` with ``h²`` the mean face
+        area and ``ρ² = A / 4π`` the squared radius of the sphere of the model's total area
+        ``A``. Departs from Au et al.'s ``10⁻³√A``, which depends on the mesh's units; this form
+        depends on neither units nor resolution, because the cotangent Laplacian of a tube of
+        radius r scales like ``h²/r²``, nor on the pose of an articulated figure, whose area
+        stays while its extent changes. (Until this form, ρ was the RMS radius of the vertices;
+        ``A / 4π`` is 0.8 of its square on the median benchmark model, hence the default 0.125,
+        the old 0.1 over 0.8.)
     wh0 : float
         Initial attraction weight ``W_H⁰`` (Au: 1).
     sl : float
@@ -85,8 +89,16 @@ class ContractionParams:
         The volume criterion counts only once the area ratio is below this too: a shape can lose
         its volume by flattening into a sheet (a torus into an annulus) before it becomes a curve.
     stall_ratio : float
-        Stop (reason "stalled") when, from the fourth iteration on, the area ratio is above this
-        multiple of the previous one.
+        Stop (reason "stalled") when the area ratio of an iteration is above this multiple of
+        the previous one; that iteration is discarded (its iterate is not kept, its History row
+        not active), so the area ratio falls at every kept iteration.
+    slow_ratio, slow_below : float
+        Stop (reason "slow", keeping the iterate) when the area ratio, already below
+        ``slow_below``, fell by less than ``1 − slow_ratio`` of itself in the last iteration: a
+        shape that has contracted creeps on by a few percent an iteration (a camel at 0.1:
+        4-8% an iteration for eight more iterations) while each solve gets dearer. (0.9 stopped
+        a noisy scan of the Y one iteration early, 0.0327 against 0.0316, with its skeleton
+        0.81 inside the figure against 0.994.)
     wc : float
         Weight ``W_C`` of the SDF centring term (seed eq. 6–7), in units of ``W_H⁰``: each
         vertex is also pulled towards ``c_i = v_i − SDF_i/2 · n_i``, the point halfway through
@@ -133,7 +145,7 @@ class ContractionParams:
         ``jax.test_util.check_grads`` want ``"float64"``.
     """
 
-    wl0: float = 0.1
+    wl0: float = 0.125
     wh0: float = 1.0
     sl: float = 2.0
     wh_exponent: float = 1.0
@@ -143,11 +155,13 @@ class ContractionParams:
     sdf_grouping: bool = _static(False)
     ggt: float = _static(0.05)
     gmt: float = _static(1.25)
-    max_iterations: int = _static(8)
+    max_iterations: int = _static(16)
     volume_ratio: float = _static(1e-5)
     area_ratio: float = _static(2e-3)
     sheet_area_ratio: float = _static(1.0)
     stall_ratio: float = _static(1.0)
+    slow_ratio: float = _static(0.95)
+    slow_below: float = _static(0.1)
     cg_tol: float = _static(1e-5)
     cg_max_iterations: int = _static(200)
     cg_inner_iterations: int = _static(24)
@@ -198,7 +212,9 @@ class ContractionParams:
     def with_sdf(cls, centring: bool = True, weights: bool = True, grouping: bool = True,
                  **kw) -> ContractionParams:
         """Parameters with the chosen SDF extensions on (all three by default), the centring
-        weight at ``constants.SDF_WC``; other fields as in ``kw``."""
+        weight at ``constants.SDF_WC`` and at most ``constants.SDF_MAX_ITERATIONS``
+        iterations; other fields as in ``kw``."""
+        kw = {"max_iterations": C.SDF_MAX_ITERATIONS, **kw}
         return cls(wc=C.SDF_WC if centring else 0.0, sdf_weights=weights,
                    sdf_grouping=grouping, **kw)
 
@@ -365,9 +381,14 @@ def _start(x0, nb: lap.Neighbourhoods, p: ContractionParams):
     area0 = lap.one_ring_areas(x0, nb)
     total0 = jnp.sum(area0)
     n_real = jnp.maximum(jnp.sum(vmask), 1)
-    # Mean face area (each face is in three one-rings).
+    # Mean face area h² (each face is in three one-rings, and F ≈ 2n), and the squared radius
+    # ρ² of the sphere of the same total area: W_L⁰ = wl0 ρ² / h² is dimensionless (the
+    # cotangent weights are, and L x and x' − x are both lengths), so the contraction is the
+    # same for any scale of x0, and it does not move with the pose (the area of an articulated
+    # figure barely changes as it bends; its RMS radius, the old unit of ρ, does).
     h2 = total0 / (3.0 * n_real) * 1.5
-    wl_init = p.wl0 / jnp.maximum(h2, C.TINY)
+    rho2 = total0 / (3.0 * 4.0 * jnp.pi)
+    wl_init = p.wl0 * rho2 / jnp.maximum(h2, C.TINY)
     frame = _Frame(area0, total0, wl_init, jnp.abs(_volume(x0, nb.faces)),
                    _bbox_diag(x0, vmask))
     state = _State(x0, jnp.where(vmask, wl_init, 0.0), jnp.full_like(area0, 1.0) * p.wh0,
@@ -395,16 +416,22 @@ def _advance(s: _State, f: _Frame, x_new, info: SolveInfo, nb: lap.Neighbourhood
     finite = jnp.all(jnp.isfinite(x_new))
     grew = _bbox_diag(jnp.where(finite, x_new, s.x), vmask) > 1.05 * f.diag0
     unstable = ~finite | grew
-    x_next = jnp.where(done | unstable, s.x, x_new)
+    # An iterate whose area is above the last one's is not kept (nor counted): the contraction
+    # stops on the smallest area it reached, and the area ratio falls at every kept iteration.
+    # Departure: Au et al. iterate a fixed schedule; here a rise means the attraction has
+    # caught up with the contraction (a part that flattened into a sheet, whose rim W_H now
+    # holds), and further iterations pull the limbs into the sheet as it shrinks.
+    stall = ~unstable & (ratio > p.stall_ratio * s.prev_ratio) & (s.it >= 1)
+    x_next = jnp.where(done | unstable | stall, s.x, x_new)
+    slow = (ratio < p.slow_below) & (ratio > p.slow_ratio * s.prev_ratio) & (s.it >= 1)
     new_reason = jnp.select(
-        [unstable, (vratio < p.volume_ratio) & (ratio < p.sheet_area_ratio),
-         ratio < p.area_ratio,
-         (ratio > p.stall_ratio * s.prev_ratio) & (s.it >= 3)],
-        [4, 1, 2, 5], 0)
+        [unstable, stall, (vratio < p.volume_ratio) & (ratio < p.sheet_area_ratio),
+         ratio < p.area_ratio, slow],
+        [4, 5, 1, 2, 6], 0)
     stop_now = ~done & (new_reason > 0)
     reason = jnp.where(stop_now, new_reason, s.reason)
     active = ~done
-    it = s.it + jnp.where(active & ~unstable, 1, 0)
+    it = s.it + jnp.where(active & ~unstable & ~stall, 1, 0)
     # Weight updates: W_L ← s_L·W_L (capped), W_H,i ← W_H⁰·√(A⁰/A) (capped).
     wl_next = jnp.where(done, s.wl, jnp.minimum(s.wl * p.sl, f.wl_init * C.WL_CAP_FACTOR))
     area_safe = jnp.maximum(area, f.area0 / C.WH_CAP**2 + C.TINY)
@@ -417,9 +444,10 @@ def _advance(s: _State, f: _Frame, x_new, info: SolveInfo, nb: lap.Neighbourhood
         growth = growth / (sdf_scale * (1.0 - p.sdf_bias) + p.sdf_bias)
     wh_new = jnp.minimum(p.wh0 * growth, C.WH_CAP)
     wh_next = jnp.where(done, s.wh, jnp.where(vmask, wh_new, p.wh0))
-    row = History(active, jnp.where(active, ratio, jnp.nan * 0), jnp.where(active, vratio, 0.0),
-                  jnp.where(active, info.iterations, 0), jnp.where(active, info.residual, 0.0))
-    prev = jnp.where(active, ratio, s.prev_ratio)
+    kept = active & ~stall
+    row = History(kept, jnp.where(kept, ratio, jnp.nan * 0), jnp.where(kept, vratio, 0.0),
+                  jnp.where(kept, info.iterations, 0), jnp.where(kept, info.residual, 0.0))
+    prev = jnp.where(kept, ratio, s.prev_ratio)
     return _State(x_next, wl_next, wh_next, done | stop_now, reason, it, prev), row
 
 

@@ -991,7 +991,10 @@ def contain(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, normals: n
         # A cut inside a bridge leaves two stubs, each a short leaf branch: the twig test
         # removes them (a cut at the tips of two joined fingers leaves two limbs, which stay).
         # On the noisy quadruped of seed 2 the cut alone gave 8 leaves of 6.
-        n, e, vn, _ = prune_twigs(out.nodes, out.edges, out.vertex_node, out.radii)
+        # A stub is a piece of a bridge, not a limb that contracted short, so it goes by the
+        # stricter rule of CUT_STUB_RELATIVE.
+        n, e, vn, _ = prune_twigs(out.nodes, out.edges, out.vertex_node, out.radii,
+                                  relative=C.CUT_STUB_RELATIVE)
         out = Skeleton.from_graph(n, e, vn, points, coordinates=False)
     return out, info
 
@@ -1005,9 +1008,11 @@ def unfold(skel: Skeleton, points: np.ndarray, tree=None,
     its chain by the surgery, where a thin limb joins a thick body, or one that the centring
     and containment stages moved sideways by more than its edges are long. Such a node goes
     (its vertices to the nearer neighbour) and its neighbours are joined, where the chord
-    between them meets no face of ``tree``; the sharpest folds first, no two neighbours in
-    one round, for up to ``rounds`` rounds. A fold whose neighbours are already joined is a
-    loop of three nodes and stays, as does one whose chord would leave the model.
+    between them meets no face of ``tree``. Where it does (a chain bent round a corner of the
+    model), the node moves towards the chord's middle just far enough that the chain turns by
+    less than a right angle, where both its edges stay clear. The sharpest folds first, no two
+    neighbours in one round, for up to ``rounds`` rounds. A fold whose neighbours are already
+    joined is a loop of three nodes and stays, as does one that can neither go nor move.
 
     Departure: Au et al. and the seed do not smooth chains after the embedding refinement;
     their chains are coarse (one node per surgery cluster). Here densification and the
@@ -1027,11 +1032,11 @@ def unfold(skel: Skeleton, points: np.ndarray, tree=None,
     -------
     skeleton : Skeleton
         Without vertex coordinates (``coordinates=False``).
-    removed : int
-        Number of nodes taken out.
+    changed : int
+        Number of nodes taken out or moved.
     """
     g = _Graph(skel.nodes, skel.edges, skel.vertex_node, skel.radii)
-    removed = 0
+    removed = moved = 0
     for _ in range(rounds):
         folds = []
         for i in np.flatnonzero(g.alive):
@@ -1051,25 +1056,61 @@ def unfold(skel: Skeleton, points: np.ndarray, tree=None,
         ends = np.array([[a, b] for _, _, a, b in folds], dtype=np.int64)
         clear = (np.ones(len(folds), bool) if tree is None else
                  clear_segments(tree, g.nodes[ends[:, 0]], g.nodes[ends[:, 1]]))
+        moves = _unfolding_moves(g.nodes, ends, np.array([i for _, i, _, _ in folds]), tree,
+                                 ~clear)
         blocked: set[int] = set()
         done = 0
-        for (_, i, a, b), ok in zip(folds, clear.tolist(), strict=True):
-            if not ok or blocked & {i, a, b}:
+        for k, ((_, i, a, b), ok) in enumerate(zip(folds, clear.tolist(), strict=True)):
+            if blocked & {i, a, b}:
                 continue
-            near = a if np.linalg.norm(g.nodes[i] - g.nodes[a]) <= \
-                np.linalg.norm(g.nodes[i] - g.nodes[b]) else b
-            g.remove(i, near)
-            g.adj[a].add(b)
-            g.adj[b].add(a)
+            if ok:
+                near = a if np.linalg.norm(g.nodes[i] - g.nodes[a]) <= \
+                    np.linalg.norm(g.nodes[i] - g.nodes[b]) else b
+                g.remove(i, near)
+                g.adj[a].add(b)
+                g.adj[b].add(a)
+                removed += 1
+            elif np.isfinite(moves[k]).all():
+                g.nodes[i] = moves[k]
+                moved += 1
+            else:
+                continue
             blocked |= {i, a, b}
             done += 1
-        removed += done
         if not done:
             break
-    if not removed:
+    if not removed and not moved:
         return skel, 0
     n, e, vn, _ = g.result()
-    return Skeleton.from_graph(n, e, vn, points, coordinates=False), removed
+    return Skeleton.from_graph(n, e, vn, points, coordinates=False), removed + moved
+
+
+def _unfolding_moves(nodes: np.ndarray, ends: np.ndarray, at: np.ndarray, tree,
+                     todo: np.ndarray) -> np.ndarray:
+    """(m, 3) for each fold ``at[k]`` between ``ends[k]`` marked in ``todo``: the position
+    nearest to it on its way to the midpoint of its neighbours at which the chain turns by
+    less than a right angle (just inside the ball on their chord) and both its edges meet no
+    face of ``tree``, tried at a tenth, a half and all of the rest of the way; NaN where none
+    is clear (and everywhere not in ``todo``, or without a tree)."""
+    out = np.full((len(at), 3), np.nan)
+    if tree is None or not todo.any():
+        return out
+    k = np.flatnonzero(todo)
+    a, b, x = nodes[ends[k, 0]], nodes[ends[k, 1]], nodes[at[k]]
+    m = 0.5 * (a + b)
+    half = 0.5 * np.linalg.norm(b - a, axis=1)
+    off = np.linalg.norm(x - m, axis=1)
+    # On x + λ (m − x) the turn is a right angle at |x − m| (1 − λ) = |a − b| / 2.
+    lam0 = 1.0 - 0.95 * half / np.maximum(off, 1e-300)
+    for frac in (0.0, 0.5, 1.0):
+        left = np.flatnonzero(~np.isfinite(out[k, 0]))
+        if len(left) == 0:
+            break
+        lam = lam0[left] + frac * (1.0 - lam0[left])
+        y = x[left] + lam[:, None] * (m[left] - x[left])
+        ok = clear_segments(tree, a[left], y) & clear_segments(tree, y, b[left])
+        out[k[left[ok]]] = y[ok]
+    return out
 
 
 def _folded(nodes: np.ndarray, half: np.ndarray, first: np.ndarray, at: np.ndarray

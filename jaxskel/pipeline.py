@@ -29,6 +29,7 @@ from .curve import (
     segment_skeleton,
     unfold,
 )
+from .limbs import grow_limbs
 from .meshgraph import MeshGraph, canonical, from_read, load, vertex_normals
 from .quality import euler_genus
 from .reconstruct import cloud_surface
@@ -92,11 +93,23 @@ def _mean_edge(graph: MeshGraph) -> float:
     return float(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=2).mean())
 
 
-def _solid(graph: MeshGraph, info: dict):
-    """The solid the centring and containment trust, as ``(tree, vertices, inward normals,
-    genus)`` in the input's units, or None (what was learnt on the way goes into ``info``); the
-    genus, that of the closed surface of :func:`jaxskel.reconstruct.cloud_surface`, only for a
-    noisy (smoothed) cloud, whose skeleton's loops the containment then trims to it.
+class Solid(NamedTuple):
+    """A closed surface bounding the model, in the input's units: its face tree, vertices (n, 3),
+    unit inward vertex normals (n, 3), the genus the skeleton's loops are trimmed to (None: not
+    trimmed) and its triangles (F, 3)."""
+
+    tree: FaceTree
+    vertices: np.ndarray
+    inward: np.ndarray
+    genus: int | None
+    faces: np.ndarray
+
+
+def _solid(graph: MeshGraph, info: dict) -> Solid | None:
+    """The solid the centring and containment trust (:class:`Solid`), or None (what was learnt
+    on the way goes into ``info``); the genus, that of the closed surface of
+    :func:`jaxskel.reconstruct.cloud_surface`, only for a noisy (smoothed) cloud, whose
+    skeleton's loops the containment then trims to it.
 
     A closed mesh bounds its solid. A cloud's global triangulation D is oriented by the cloud's
     normals, so its winding number has an inside too, but only where D closes around the
@@ -109,7 +122,10 @@ def _solid(graph: MeshGraph, info: dict):
     seed, which has no containment step.
     """
     if graph.report.get("closed"):
-        return graph.face_tree(), graph.vertices, graph.inward_normals(), None
+        # A closed surface knows its genus exactly: a loop beyond it is the surgery's (a coarse
+        # graph of a body that did not contract, libigl's 3holes: 4 loops for 3 holes).
+        return Solid(graph.face_tree(), graph.vertices, graph.inward_normals(),
+                     euler_genus(graph.faces), graph.faces)
     if not graph.report.get("cloud") or len(graph.faces) == 0:
         return None
     tree = graph.face_tree()
@@ -119,7 +135,7 @@ def _solid(graph: MeshGraph, info: dict):
     info["cloud_solid_agreement"] = agree
     trusted = agree >= C.CLOUD_SOLID_AGREEMENT
     if trusted and not graph.report.get("smoothing_steps"):
-        return tree, v, inward, None
+        return Solid(tree, v, inward, None, graph.faces)
     # A noisy scan's D can pass the test and still bridge a gap with a loop that the shape
     # does not have (a quadruped's legs joined: 1 of 39 noisy scans): its closing's genus
     # bounds the loops there too.
@@ -128,12 +144,12 @@ def _solid(graph: MeshGraph, info: dict):
     if genus is not None:
         info["cloud_surface_genus"] = genus
     if trusted:
-        return tree, v, inward, genus
+        return Solid(tree, v, inward, genus, graph.faces)
     info["cloud_surface"] = surface is not None
     if surface is None:
         return None
     sv, sf = graph.to_input_units(surface.vertices @ graph.axes.T), surface.faces
-    return FaceTree(sv, sf), sv, -vertex_normals(sv, sf), genus
+    return Solid(FaceTree(sv, sf), sv, -vertex_normals(sv, sf), genus, sf)
 
 
 class GraphWork(NamedTuple):
@@ -170,19 +186,74 @@ def _surgery_solid(graph: MeshGraph) -> tuple[np.ndarray, FaceTree]:
     return v, FaceTree(v, graph.faces)
 
 
-def _cross_spread(contracted: np.ndarray, node_of: np.ndarray, k: int) -> np.ndarray:
-    """(k,) RMS spread of each node's contracted vertices *across* the curve, in the
-    normalised frame: the square root of the middle eigenvalue of their covariance. A node of a
-    contracted tube covers a stretch of curve, so its vertices spread along it (the largest
-    eigenvalue) however well the tube contracted; a part that did not contract spreads in two
-    or three directions."""
+def _spreads(contracted: np.ndarray, node_of: np.ndarray, k: int) -> np.ndarray:
+    """(k, 3) RMS spread of each node's contracted vertices along the principal directions of
+    their covariance, largest first, in the units of ``contracted``. A node of a contracted
+    tube covers a stretch of curve, so its vertices spread along it (the first) however well
+    the tube contracted; a part that contracted into a sheet spreads in two directions, one
+    that did not contract at all in three."""
     count = np.maximum(np.bincount(node_of, minlength=k), 1).astype(np.float64)
     mean = np.stack([np.bincount(node_of, weights=contracted[:, a], minlength=k)
                      for a in range(3)], axis=1) / count[:, None]
     d = contracted - mean[node_of]
     cov = np.stack([np.bincount(node_of, weights=d[:, a] * d[:, b], minlength=k)
                     for a in range(3) for b in range(3)], axis=1).reshape(k, 3, 3)
-    return np.sqrt(np.maximum(np.linalg.eigvalsh(cov / count[:, None, None])[:, 1], 0.0))
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(cov / count[:, None, None])[:, ::-1], 0.0))
+
+
+def _cross_spread(contracted: np.ndarray, node_of: np.ndarray, k: int) -> np.ndarray:
+    """(k,) RMS spread of each node's contracted vertices *across* the curve (the middle of
+    :func:`_spreads`)."""
+    return _spreads(contracted, node_of, k)[:, 1]
+
+
+def uncontracted(graph: MeshGraph, contracted: np.ndarray, skel: Skeleton) -> dict:
+    """Which parts of the surface the contraction did not bring down to a curve, and how.
+
+    A node's vertices, in contracted space, spread across the curve (the second and third
+    spreads of :func:`_spreads`) by less than ``UNCONTRACTED_SPREAD`` of the node's radius on a
+    part that contracted; a part that flattened into a sheet (a wide body, a plate) spreads
+    in two directions, one that stayed a blob in three.
+
+    Parameters
+    ----------
+    graph : MeshGraph
+    contracted : (n, 3)
+        Contracted graph positions, in the normalised frame.
+    skel : Skeleton
+        The skeleton over the graph's input vertices, in the input's units.
+
+    Returns
+    -------
+    dict
+        ``share`` (area share of the surface on nodes that did not contract), ``sheet`` and
+        ``blob`` (the parts of it that flattened into a sheet, and that stayed solid), and
+        ``nodes`` (their indices, ascending).
+    """
+    k = len(skel.nodes)
+    out = {"share": 0.0, "sheet": 0.0, "blob": 0.0, "nodes": []}
+    if k == 0 or len(skel.vertex_node) != len(graph.vertex_of_input):
+        return out
+    node_of = np.full(graph.n, -1, dtype=np.int64)
+    node_of[graph.vertex_of_input] = skel.vertex_node
+    has = node_of >= 0
+    spread = _spreads(contracted[has], node_of[has], k) * graph.scale
+    limit = C.UNCONTRACTED_SPREAD * np.maximum(skel.radii, 1e-300)
+    sheet = (spread[:, 1] > limit) & (spread[:, 2] <= limit)
+    blob = spread[:, 2] > limit
+    v, f = graph.positions, graph.faces
+    area = np.zeros(graph.n)
+    if len(f):
+        fa = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
+                                  axis=1)
+        area = np.bincount(f.ravel(), weights=np.repeat(fa / 3.0, 3), minlength=graph.n)
+    if area.sum() <= 0:
+        area = np.ones(graph.n)
+    node_area = np.bincount(node_of[has], weights=area[has], minlength=k) / area[has].sum()
+    out.update(share=float(node_area[sheet | blob].sum()), sheet=float(node_area[sheet].sum()),
+               blob=float(node_area[blob].sum()),
+               nodes=[int(i) for i in np.flatnonzero(sheet | blob)])
+    return out
 
 
 def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, ggt, gmt, info,
@@ -243,7 +314,7 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
     solid = work.solid
     info.update(work.solid_info)
     if solid is not None:
-        tree, solid_vertices, solid_inward, loops = solid
+        tree, solid_vertices, solid_inward, loops, solid_faces = solid
         # Keep a centred node only where it stays inside the model.
         ok = tree.inside(centred.nodes)
         moved = ok | ~tree.inside(skel.nodes)
@@ -251,6 +322,9 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
         centred = Skeleton.from_graph(nodes, skel.edges, skel.vertex_node, points, root=skel.root,
                                       coordinates=False)
         info["recentred_nodes"] = int(moved.sum())
+        centred, grown = grow_limbs(centred, points, solid_vertices, solid_faces, solid_inward,
+                                    tree)
+        info.update(grown)
         centred, info["section_centred_nodes"] = centre_in_sections(centred, tree, points,
                                                                      axes=graph.axes)
         # A loop too small to go round a hole goes whatever the genus, so on a cloud without a
@@ -266,12 +340,13 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
         centred, contained = contain(centred, points, solid_vertices, solid_inward, tree,
                                      C.CONTAIN_SPACING * graph.diagonal, loops=loops)
         info.update(contained)
-        if loops is not None and centred.cycle_rank > loops and graph.report.get("smoothing_steps"):
+        if loops is not None and centred.cycle_rank > loops and (
+                graph.report.get("smoothing_steps") or graph.report.get("closed")):
             # Loops beyond the solid's genus that stay inside it (side by side branches of a
-            # noisy palm's sheet): the most redundant chains go. Only on noisy scans: the
-            # closing of a clean sampling can fill real holes narrower than its band
-            # (featuretype.STL, genus 9: the closing's genus 3, and this cut took its skeleton
-            # from 11 loops to 3).
+            # noisy palm's sheet): the most redundant chains go. On closed meshes, whose genus
+            # is exact, and on noisy scans; not on clean ones: the closing of a clean sampling
+            # can fill real holes narrower than its band (featuretype.STL, genus 9: the
+            # closing's genus 3, and this cut took its skeleton from 11 loops to 3).
             (n, e, vn, _), info["cut_chains"] = cut_redundant_loops(
                 centred.nodes, centred.edges, centred.vertex_node, centred.radii, loops)
             centred = Skeleton.from_graph(n, e, vn, points, coordinates=False)
@@ -513,6 +588,12 @@ def _finish(graph: MeshGraph, result, sdf, p: ContractionParams, segments: bool,
             f"{seen['reliability']:.4f} after re-mapping {seen['remapped']}")
     if len(skel.faces):
         say(f"sheets: {len(skel.faces)} triangles over {info.get('sheet_nodes', 0)} nodes")
+    loose = uncontracted(graph, contracted, skel)
+    info["uncontracted"] = loose
+    if loose["share"] > 0:
+        say(f"not contracted to a curve: {loose['share']:.1%} of the surface ({loose['sheet']:.1%} "
+            f"flattened into sheets, {loose['blob']:.1%} still solid), around "
+            f"{len(loose['nodes'])} nodes (diagnostics['uncontracted'])")
     timings["total"] = time.perf_counter() - t0
     say(f"skeleton: {len(skel.nodes)} nodes, {len(skel.edges)} edges, {len(skel.leaves)} leaves, "
         f"cycle rank {skel.cycle_rank} ({timings['total']:.2f} s in all)")

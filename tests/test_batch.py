@@ -235,3 +235,25 @@ def test_skeletonize_batch_of_point_clouds(rng):
         assert s.cycle_rank == 0 and len(s.leaves) == 3
     with pytest.raises(InputError, match="no scans"):
         jaxskel.skeletonize_batch([])
+
+
+def test_a_batch_of_real_poses_is_each_pose_contracted_alone():
+    # Three poses of Sumner's cat, one vertex order. Each pose loaded alone has its own frame
+    # (its RMS radius moves with the pose: 0.157 against 0.220 for the rest pose), and W_L⁰
+    # comes from the area, which the pose does not change: one batch over the rest pose's
+    # graph contracts each pose as its own file does.
+    paths = [data_file(f"poses/sumner_cat_poses/{n}.obj")
+             for n in ("cat-reference", "cat-01", "cat-02")]
+    raw = [np.asarray(trimesh.load(p, process=False, maintain_order=True, force="mesh").vertices)
+           for p in paths]
+    rest = jaxskel.load(paths[0])
+    batch = jaxskel.contract_batch(rest, np.stack(raw))
+    for b, (path, pose) in enumerate(zip(paths, raw, strict=True)):
+        g = jaxskel.load(path)
+        alone = jaxskel.contract(g)
+        xa = np.asarray(alone.positions)[g.vertex_of_input]
+        xb = np.asarray(batch.positions[b])[rest.vertex_of_input]
+        diag = np.linalg.norm(np.ptp(pose, axis=0))
+        assert np.median(np.linalg.norm(xa - xb, axis=1)) < 0.01 * diag
+        ratio = np.asarray(alone.history.area_ratio)[np.asarray(alone.history.active)]
+        assert np.all(np.diff(ratio) < 0)  # the area falls at every kept iteration

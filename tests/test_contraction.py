@@ -280,3 +280,36 @@ def test_float32_kernel_agrees_with_float64():
     assert (sa.cycle_rank, len(sa.leaves)) == (sb.cycle_rank, len(sb.leaves)) == (0, f.limbs)
     with pytest.raises(ValueError, match="dtype"):
         ContractionParams(dtype="float16")
+
+
+def test_the_contraction_does_not_depend_on_the_scale_of_its_input(cylinder):
+    # W_L⁰ = wl0 ρ² / h² is dimensionless: the graph's frame posed three times larger (its own
+    # unit left at the rest's scale) contracts to the same shape, three times larger.
+    f, g, r = cylinder
+    big = jaxskel.contract(g.posed(3.0 * g.input_vertices))
+    centre = g.input_vertices.mean(axis=0)
+    want = 3.0 * (np.asarray(r.positions) - centre)
+    got = np.asarray(big.positions) - 3.0 * centre
+    diag = np.linalg.norm(np.ptp(want, axis=0))
+    assert int(big.iterations) == int(r.iterations)
+    assert np.max(np.linalg.norm(got - want, axis=1)) < 1e-3 * diag
+
+
+def test_an_iteration_that_raises_the_area_is_discarded():
+    # Real bodies stall when their attraction catches up with the contraction (a sheet whose
+    # rim W_H holds); the quadruped does so with W_H growing as (A⁰/A)²: the kept iterations'
+    # area ratios fall, and the result is the smallest area reached.
+    f = figure("quadruped")
+    g = jaxskel.load((f.vertices, f.faces))
+    r = jaxskel.contract(g, ContractionParams(wh_exponent=2.0, max_iterations=12))
+    assert r.reason_name == "stalled"
+    ratio = np.asarray(r.history.area_ratio)[np.asarray(r.history.active)]
+    assert np.all(np.diff(ratio) < 0)
+    assert int(r.iterations) == len(ratio) < 12
+    # The result is the last kept iterate: its area ratio is the last one recorded.
+    x = (np.asarray(r.positions) - g.center) / g.scale @ g.axes
+    from jaxskel import laplacian
+    nb = laplacian.from_graph(g)
+    area = float(np.sum(laplacian.one_ring_areas(jnp.asarray(x), nb)))
+    area0 = float(np.sum(laplacian.one_ring_areas(jnp.asarray(g.positions), nb)))
+    assert area / area0 == pytest.approx(ratio[-1], rel=1e-3)

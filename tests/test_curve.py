@@ -531,5 +531,27 @@ def test_unfold_keeps_a_loop_of_three_and_a_fold_whose_chord_leaves_the_model():
     path = np.array([[0, 1], [1, 2]])
     vn = np.argmin(np.linalg.norm(v[:, None] - nodes[None], axis=2), axis=1)
     skel = Skeleton.from_graph(nodes, path, vn, v)
-    _, removed = unfold(skel, v, g.face_tree())
-    assert removed == 0
+    _, changed = unfold(skel, v, g.face_tree())
+    assert changed == 0
+
+
+def test_unfold_moves_a_fold_whose_chord_leaves_the_model_towards_it():
+    import jaxskel
+    from jaxskel.curve import clear_segments, unfold
+    from jaxskel.quality import fold_count
+
+    # An L-shaped tube (radius 0.25) whose chain's corner node sits out in the corner's bulge,
+    # turning the chain back; the chord between its neighbours cuts the inner corner.
+    v, f = _bent_tube()
+    g = jaxskel.load((v, f))
+    tree = g.face_tree()
+    nodes = np.array([[1.0, 0.0, 0], [2.15, -0.15, 0], [2.0, 1.0, 0], [2.0, 1.5, 0]])
+    edges = np.array([[0, 1], [1, 2], [2, 3]])
+    assert fold_count(nodes, edges) == 1 and tree.inside(nodes).all()
+    vn = np.argmin(np.linalg.norm(v[:, None] - nodes[None], axis=2), axis=1)
+    skel = Skeleton.from_graph(nodes, edges, vn, v)
+    out, changed = unfold(skel, v, tree)
+    assert changed == 1 and len(out.nodes) == 4
+    assert fold_count(out.nodes, out.edges) == 0
+    a, b = out.nodes[out.edges[:, 0]], out.nodes[out.edges[:, 1]]
+    assert clear_segments(tree, a, b).all()
