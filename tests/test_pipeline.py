@@ -210,6 +210,16 @@ def test_a_holed_plate_keeps_its_holes():
     s = jaxskel.skeletonize((f.vertices, f.faces))
     assert s.cycle_rank == f.genus == 3 and len(s.leaves) == 0
     assert quality.inside_fraction(f.vertices, f.faces, s.nodes, s.edges) >= 0.995
+    # A plate flattens into a sheet that the attraction holds: the skeleton says so.
+    loose = s.diagnostics["uncontracted"]
+    assert 0 < loose["sheet"] <= loose["share"] < 1 and loose["nodes"]
+    assert set(loose["nodes"]) <= set(range(len(s.nodes)))
+
+
+def test_a_tube_reports_no_uncontracted_part():
+    f = shapes.cylinder()
+    s = jaxskel.skeletonize((f.vertices, f.faces))
+    assert s.diagnostics["uncontracted"]["share"] < 0.02
 
 
 def test_cross_spread_ignores_the_spread_along_the_curve():
