@@ -163,6 +163,7 @@ def grow_limbs(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, faces: 
     radii = skel.radii.copy()
     branches = []
     kd = None
+    todo = np.concatenate(parts[:most])
     for part in parts[:most]:
         finite = thick[part][np.isfinite(thick[part])]
         if len(finite) == 0 or gap[part].max() < C.LIMB_REACH * float(np.median(finite)):
@@ -192,7 +193,10 @@ def grow_limbs(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, faces: 
         # One node per local radius (half the part's median thickness) along the branch.
         step = max(0.5 * float(np.median(finite)), spacing)
         line = _resample(line, step)
-        new_gap = np.minimum(gap, _skeleton_gap(line, _chain(len(line)), v, spacing))
+        # Only the uncovered vertices can change their verdict: the rest keep their distance.
+        new_gap = gap.copy()
+        new_gap[todo] = np.minimum(gap[todo], _skeleton_gap(line, _chain(len(line)), v[todo],
+                                                              spacing))
         covered = float(area[part][new_gap[part] <= thick[part]].sum())
         aspect = _section_aspect(tree, line)
         if covered < cover * float(area[part].sum()) or aspect > C.LIMB_ASPECT:
