@@ -16,6 +16,7 @@ from . import shapes as shapes  # noqa: E402
 from . import skinning as skinning  # noqa: E402
 from .contraction import ContractionParams as ContractionParams  # noqa: E402
 from .contraction import ContractionResult as ContractionResult  # noqa: E402
+from .contraction import History as History  # noqa: E402
 from .contraction import contract as contract  # noqa: E402
 from .contraction import contract_batch as contract_batch  # noqa: E402
 from .errors import ContractionWarning as ContractionWarning  # noqa: E402
@@ -31,6 +32,14 @@ from .rig import rig as rig  # noqa: E402
 from .rig import skin_weights as skin_weights  # noqa: E402
 from .sdf import shape_diameter as shape_diameter  # noqa: E402
 from .skeleton import Skeleton as Skeleton  # noqa: E402
+from .tune import TuneResult as TuneResult  # noqa: E402
 from .tune import tune as tune  # noqa: E402
 
 __version__ = "0.1.0"
+
+__all__ = [
+    "ContractionParams", "ContractionResult", "ContractionWarning", "History", "InputError",
+    "MeshGraph", "Rig", "Skeleton", "TuneResult", "contract", "contract_batch", "load",
+    "quality", "render", "rig", "save_preview", "shape_diameter", "shapes", "skeletonize",
+    "skeletonize_batch", "skin_weights", "skinning", "tune",
+]

@@ -17,6 +17,7 @@ import numpy as np
 
 from . import constants as C
 from .bvh import perpendicular_basis
+from .errors import InputError
 
 __all__ = ["cone_directions", "graph_sdf", "shape_diameter"]
 
@@ -237,8 +238,10 @@ def shape_diameter(source, rays: int = C.SDF_RAYS,
     from .meshgraph import MeshGraph, load
 
     if rays < 1:
-        raise ValueError(f"shape_diameter(rays={rays}) needs at least one ray per vertex.")
+        raise InputError(f"shape_diameter(rays={rays}) needs at least one ray per vertex; pass "
+                         f"rays >= 1 (the published default is {C.SDF_RAYS}).")
     if not 0 < opening_degrees < 180:
-        raise ValueError(f"shape_diameter(opening_degrees={opening_degrees}) must lie in (0, 180).")
+        raise InputError(f"shape_diameter(opening_degrees={opening_degrees}) must lie in (0, 180); "
+                         f"the published cone is {C.SDF_OPENING_DEGREES}°.")
     graph = source if isinstance(source, MeshGraph) else load(source)
     return graph_sdf(graph, rays, opening_degrees)[graph.vertex_of_input]

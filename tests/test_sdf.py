@@ -45,9 +45,9 @@ def test_inside_out_mesh_gives_the_same_values():
 
 def test_bad_ray_settings_are_rejected():
     s = trimesh.creation.icosphere(subdivisions=1)
-    with pytest.raises(ValueError, match="ray"):
+    with pytest.raises(jaxskel.InputError, match="ray"):
         jaxskel.shape_diameter(s, rays=0)
-    with pytest.raises(ValueError, match="opening"):
+    with pytest.raises(jaxskel.InputError, match="opening"):
         jaxskel.shape_diameter(s, opening_degrees=180)
 
 
