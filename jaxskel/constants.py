@@ -43,7 +43,7 @@ CLOUD_MIN_POINTS = 1000
 SNAP = 2.0 ** -26
 
 #: skeletonize contracts a decimated copy of meshes with more vertices than this (decimate.py).
-#: Measured on the quadruped and a subdivided camel: see the README's speed table.
+#: Measured on the quadruped and a subdivided camel: see the speed table of docs/benchmarks.md.
 SKELETON_MAX_VERTICES = 10_000
 
 # --- cotangent Laplacian (laplacian.py) ----------------------------------------------------------

@@ -141,7 +141,7 @@ class ContractionParams:
         every gather; 5-12% faster warm on a 2-core CPU, where the number of gathers rather
         than their width sets the time) or ``"float64"``. The host-side set-up
         (neighbourhoods, SDF, surgery) is float64 either way, and so are the returned
-        positions. The two agree on the skeleton-quality figures (README); gradients for
+        positions. The two agree on the skeleton-quality figures (docs/benchmarks.md); gradients for
         ``jax.test_util.check_grads`` want ``"float64"``.
     """
 
