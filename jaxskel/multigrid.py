@@ -42,7 +42,8 @@ aggregates up to three fine edges apart: about 17 entries per row where plain ag
 6-7). That level is visited once per cycle and not over-corrected; the levels below it stay
 plain. The cycle applies ``P`` and ``Pᵀ`` as one product with ``A`` each (``P e = T e −
 ω D⁻¹A T e``, ``Pᵀ r = Tᵀ (r − ω A D⁻¹ r)``), so no entry of ``P`` is stored for it. Fewer CG
-iterations at a higher cost per cycle: a gain from about 15k vertices on (docs/benchmarks.md, *Speed*).
+iterations at a higher cost per cycle: a gain from about 15k vertices on
+(docs/benchmarks.md, *Speed*).
 
 Why the cycle is SPD. Write ``μ(B)`` for the spectrum of ``B A`` at a level. The smoother's error
 propagation ``S = I − q(D⁻¹A)D⁻¹A`` has eigenvalues in ``(−1, 1)``, since the Chebyshev interval
