@@ -6,8 +6,8 @@ Two sets:
 - ``clouds``: 5,000 surface points of generated figures (trimesh, seed 0 for training and 1 for
   the held-out scans) with Gaussian noise of 1% of the bounding-box diagonal, where the
   defaults have room to improve (docs/benchmarks.md, point clouds). Training: Y, five-limbed
-  star, cross, torus. Held out: hand, pretzel, quadruped, tree, double torus, thin limbs, handle figure,
-  cylinder.
+  star, cross, torus. Held out: hand, pretzel, quadruped, tree, double torus, thin limbs,
+  handle figure, cylinder.
 - ``meshes``: real closed meshes of ../shared/data. Training: horse, bunny, screwdriver,
   knight. Held out: ten others.
 
