@@ -33,42 +33,11 @@ from scipy.spatial import cKDTree
 from . import constants as C
 from .bvh import perpendicular_basis
 from .curve import clear_segments, inside_paths
-from .quality import sample_edges
+from .meshgraph import vertex_areas
+from .quality import inward_thickness, skeleton_distance
 from .skeleton import Skeleton
 
 __all__ = ["grow_limbs", "uncovered_parts"]
-
-
-def _vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(n,) a third of the area of the faces around each vertex."""
-    v, f = vertices, faces
-    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
-                                axis=1)
-    return np.bincount(f.ravel(), weights=np.repeat(area / 3.0, 3), minlength=len(v))
-
-
-def _thickness(tree, vertices: np.ndarray, faces: np.ndarray, inward: np.ndarray) -> np.ndarray:
-    """(n,) distance along each unit inward normal to the first face the ray leaves through
-    (inf where none; 0 where a vertex has no normal)."""
-    v, f = vertices, faces
-    volume = np.einsum("ij,ij->", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])) / 6.0
-    facing = np.full(len(f), 1.0 if volume >= 0 else -1.0)
-    has = np.linalg.norm(inward, axis=1) > 0.5
-    t = np.zeros(len(v))
-    if has.any():
-        t[has] = tree.first_hit(v[has], inward[has], np.full(int(has.sum()), np.inf),
-                                facing=facing)[0]
-    return t
-
-
-def _skeleton_gap(nodes: np.ndarray, edges: np.ndarray, query: np.ndarray,
-                  spacing: float) -> np.ndarray:
-    """(m,) distance from each query point to the skeleton's edges (and nodes), sampled
-    ``spacing`` apart (an overestimate by at most half of it)."""
-    samples = [nodes]
-    if len(edges):
-        samples.append(sample_edges(nodes, edges, spacing)[0])
-    return cKDTree(np.concatenate(samples)).query(query)[0]
 
 
 def uncovered_parts(vertices: np.ndarray, faces: np.ndarray, gap: np.ndarray,
@@ -102,7 +71,7 @@ def uncovered_parts(vertices: np.ndarray, faces: np.ndarray, gap: np.ndarray,
     n = len(vertices)
     adj = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, label = connected_components(adj, directed=False)
-    area = _vertex_areas(vertices, faces)
+    area = vertex_areas(vertices, faces)
     total = max(float(area.sum()), 1e-300)
     idx = np.flatnonzero(out)
     order = np.argsort(label[idx], kind="stable")
@@ -151,13 +120,13 @@ def grow_limbs(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, faces: 
         return skel, info
     diagonal = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
     spacing = C.LIMB_SPACING * diagonal
-    thick = _thickness(tree, v, f, inward)
-    gap = _skeleton_gap(skel.nodes, skel.edges, v, spacing)
+    thick = inward_thickness(v, f, tree, inward)
+    gap = skeleton_distance(skel.nodes, skel.edges, v, spacing)
     parts = uncovered_parts(v, f, gap, thick, min_share)
     info["uncovered_parts"] = len(parts)
     if not parts:
         return skel, info
-    area = _vertex_areas(v, f)
+    area = vertex_areas(v, f)
     mid = v + inward * (0.5 * np.where(np.isfinite(thick), thick, 0.0))[:, None]
     nodes, edges = skel.nodes.copy(), skel.edges.copy()
     radii = skel.radii.copy()
@@ -195,7 +164,7 @@ def grow_limbs(skel: Skeleton, points: np.ndarray, vertices: np.ndarray, faces: 
         line = _resample(line, step)
         # Only the uncovered vertices can change their verdict: the rest keep their distance.
         new_gap = gap.copy()
-        new_gap[todo] = np.minimum(gap[todo], _skeleton_gap(line, _chain(len(line)), v[todo],
+        new_gap[todo] = np.minimum(gap[todo], skeleton_distance(line, _chain(len(line)), v[todo],
                                                               spacing))
         covered = float(area[part][new_gap[part] <= thick[part]].sum())
         aspect = _section_aspect(tree, line)

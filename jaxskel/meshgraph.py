@@ -241,6 +241,15 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.where(norm > 0, vn / np.where(norm > 0, norm, 1.0), 0.0)
 
 
+def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n,) a third of the area of the triangles ``faces`` (F, 3) around each of ``vertices``
+    (n, 3): the surface each vertex stands for."""
+    v, f = vertices, faces
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
+                                axis=1)
+    return np.bincount(f.ravel(), weights=np.repeat(area / 3.0, 3), minlength=len(v))
+
+
 def principal_axes(points: np.ndarray) -> np.ndarray:
     """(3, 3) proper rotation whose columns are the principal axes of ``points`` (m, 3), by
     decreasing variance, each pointing to the side where the points' third moment along it is

@@ -30,7 +30,7 @@ from .curve import (
     unfold,
 )
 from .limbs import grow_limbs
-from .meshgraph import MeshGraph, canonical, from_read, load, vertex_normals
+from .meshgraph import MeshGraph, canonical, from_read, load, vertex_areas, vertex_normals
 from .quality import euler_genus
 from .reconstruct import cloud_surface
 from .sdf import graph_sdf
@@ -241,12 +241,7 @@ def uncontracted(graph: MeshGraph, contracted: np.ndarray, skel: Skeleton) -> di
     limit = C.UNCONTRACTED_SPREAD * np.maximum(skel.radii, 1e-300)
     sheet = (spread[:, 1] > limit) & (spread[:, 2] <= limit)
     blob = spread[:, 2] > limit
-    v, f = graph.positions, graph.faces
-    area = np.zeros(graph.n)
-    if len(f):
-        fa = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
-                                  axis=1)
-        area = np.bincount(f.ravel(), weights=np.repeat(fa / 3.0, 3), minlength=graph.n)
+    area = vertex_areas(graph.positions, graph.faces)
     if area.sum() <= 0:
         area = np.ones(graph.n)
     node_area = np.bincount(node_of[has], weights=area[has], minlength=k) / area[has].sum()
@@ -305,10 +300,7 @@ def _curve_skeleton(graph: MeshGraph, contracted, col, excluded, interior, sdf, 
     skel = densify(skel, points)
     # Surface area per input vertex (a third of its faces'), so slab centroids are those of the
     # surface rather than of the sampling.
-    v, f = graph.positions, graph.faces
-    face_area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
-                                     axis=1)
-    area = np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=graph.n)
+    area = vertex_areas(graph.positions, graph.faces)
     centred = recentre(skel, points, weights=area[graph.vertex_of_input[~excluded]],
                        smoothing=0.5)
     solid = work.solid

@@ -46,6 +46,7 @@ __all__ = [
     "ray_mesh_distance",
     "segments_inside",
     "reliability",
+    "skeleton_distance",
     "sample_edges",
     "summarize",
     "uncovered",
@@ -909,7 +910,8 @@ def axis_coverage(points, axes, radii, tol: float = 1.0) -> float:
     return float(np.sum(weight * covered) / weight.sum())
 
 
-def inward_thickness(vertices, faces) -> np.ndarray:
+def inward_thickness(vertices, faces, tree: FaceTree | None = None,
+                     inward: np.ndarray | None = None) -> np.ndarray:
     """Distance from each vertex to the first face hit by a ray along its inward normal.
 
     Parameters
@@ -918,6 +920,10 @@ def inward_thickness(vertices, faces) -> np.ndarray:
         Mesh vertex positions.
     faces : (F, 3) int
         Triangles of a closed mesh, either orientation (an inward-facing file is turned).
+    tree : FaceTree, optional
+        The mesh's face tree, when the caller has it.
+    inward : (n, 3) float, optional
+        Unit inward vertex normals (default: area-weighted, turned inwards).
 
     Returns
     -------
@@ -937,14 +943,23 @@ def inward_thickness(vertices, faces) -> np.ndarray:
     a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
     volume = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0
     side = 1.0 if volume >= 0 else -1.0
-    inward = -side * vertex_normals(v, f)
+    inward = -side * vertex_normals(v, f) if inward is None else np.asarray(inward, float)
     has = np.linalg.norm(inward, axis=1) > 0.5
     t = np.zeros(len(v))
     if np.any(has):
-        tree = FaceTree(v, f)
+        tree = FaceTree(v, f) if tree is None else tree
         t[has] = tree.first_hit(v[has], inward[has], np.full(int(has.sum()), np.inf),
                                 facing=np.full(len(f), side))[0]
     return t
+
+
+def skeleton_distance(nodes, edges, points, spacing: float) -> np.ndarray:
+    """(m,) distance from each of ``points`` (m, 3) to the skeleton's nodes and edges, the edges
+    sampled ``spacing`` apart (:func:`sample_edges`): an overestimate by at most half of it."""
+    x = _points("nodes", "skeleton_distance", nodes)
+    e = _index_pairs("edges", "skeleton_distance", edges, len(x))
+    samples = [x] if len(e) == 0 else [x, sample_edges(x, e, spacing)[0]]
+    return cKDTree(np.concatenate(samples)).query(np.asarray(points, float))[0]
 
 
 def uncovered(vertices, faces, nodes, edges, spacing: float | None = None) -> float:
@@ -984,17 +999,15 @@ def uncovered(vertices, faces, nodes, edges, spacing: float | None = None) -> fl
     >>> 0.3 < uncovered(c.vertices, c.faces, [[0, 0, -2], [0, 0, 0]], [[0, 1]]) < 0.4  # half lost
     True
     """
+    from .meshgraph import vertex_areas
+
     v, f = _mesh("uncovered", vertices, faces)
+    if len(_points("nodes", "uncovered", nodes)) == 0:
+        raise InputError("`uncovered(nodes=...)` is empty; there is no skeleton to score.")
     if spacing is None:
         spacing = 0.25 * _SPACING_RELATIVE * max(_diagonal(v), _TINY)
-    points = _skeleton_samples("uncovered", v, nodes, edges, spacing)[0]
-    samples = np.concatenate([points, _points("nodes", "uncovered", nodes)])
-    gap = cKDTree(samples).query(v)[0]
-    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]),
-                                axis=1)
-    weight = np.zeros(len(v))
-    for c in range(3):
-        np.add.at(weight, f[:, c], area / 3.0)
+    gap = skeleton_distance(nodes, edges, v, spacing)
+    weight = vertex_areas(v, f)
     if weight.sum() <= 0:
         return 0.0
     return float(np.sum(weight * (gap > inward_thickness(v, f))) / weight.sum())
